@@ -1,0 +1,29 @@
+# Set-up and everyday commands. `make test` and `make train` work on a fresh machine.
+PYTHON ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: test lint bench-sim clean
+
+# torch first and pinned: this release is on the machine's disk as a CPU build,
+# a bare `torch` resolved by pip would pull a multi-GB CUDA build.
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet torch==2.13.0
+	$(BIN)/pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+lint: $(STAMP)
+	$(BIN)/ruff check rip_torchrl tests benchmarks
+	$(BIN)/ruff format --check rip_torchrl tests benchmarks
+
+test: $(STAMP) lint
+	$(BIN)/python -m pytest -q
+
+bench-sim: $(STAMP)
+	$(BIN)/python benchmarks/bench_sim.py --update BENCHMARKS.md
+
+clean:
+	rm -rf $(VENV) outputs multirun .pytest_cache .ruff_cache

@@ -1,0 +1,20 @@
+# The training environment: the seed's Ts, Tf and reset, ideal sensors.
+period: 0.005              # Ts (s), 200 Hz
+episode_time: 5.0          # Tf (s): 1000 steps, then truncation
+substeps: 4                # RK4 steps per period (1.25 ms); docs/model.md has the error study
+motor_model: auto          # auto | dynamic | quasi_static (rip_torchrl/plant/simulator.py)
+compile: false             # torch.compile the RK4 period (fast after a ~15 s warm-up per shape)
+dtype: float32
+action_delay: 0            # steps between the policy's action and the amplifier
+reset:                     # seed's localResetFcn: uniform ranges (rad, rad/s)
+  arm_angle: [-0.7853981634, 0.7853981634]
+  pendulum_angle: [2.3561944902, 3.9269908170]
+  arm_velocity: [0.0, 0.0]
+  pendulum_velocity: [0.0, 0.0]
+sensors:
+  counts_per_revolution: 0 # 0 = ideal angles
+  angle_noise_std: 0.0     # rad
+  velocity_cutoff_hz: 50.0 # velocity estimator low-pass (used with non-ideal sensors)
+randomization:
+  relative_range: 0.0      # every physical parameter scaled by 1 + U(-r, r) per episode
+  per_parameter: {}        # e.g. {pendulum.mass: 0.3}

@@ -1,0 +1,48 @@
+"""Hydra config access: the `conf/` tree and typed views of its groups."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+from hydra import compose, initialize_config_dir
+from omegaconf import DictConfig, OmegaConf
+
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "conf"
+
+
+class ConfigError(ValueError):
+    """A config group holds an unknown key or a value of the wrong kind."""
+
+
+def compose_config(overrides: Sequence[str] = ()) -> DictConfig:
+    """The root config `conf/config.yaml` with Hydra overrides, outside a Hydra app."""
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        return compose(config_name="config", overrides=list(overrides))
+
+
+def to_mapping(node: Any) -> dict[str, Any]:
+    """A plain dict from a DictConfig or a mapping."""
+    if isinstance(node, DictConfig):
+        return OmegaConf.to_container(node, resolve=True)  # type: ignore[return-value]
+    if isinstance(node, Mapping):
+        return dict(node)
+    raise ConfigError(f"expected a mapping, got {node!r}")
+
+
+def build_dataclass(cls: type, node: Any, group: str) -> Any:
+    """`cls(**node)`, with unknown keys and bad values reported as `group.key`."""
+    values = to_mapping(node)
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise ConfigError(f"{group}: unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})")
+    for key, value in values.items():
+        if isinstance(value, list):
+            values[key] = tuple(value)
+    try:
+        return cls(**values)
+    except (TypeError, ValueError) as error:
+        raise ConfigError(f"{group}: {error}") from None

@@ -1,0 +1,7 @@
+"""TorchRL and gymnasium adapters over the plant and the task."""
+
+from rip_torchrl.envs.factory import make_env
+from rip_torchrl.envs.rotary_pendulum import RotaryPendulumEnv
+from rip_torchrl.envs.transforms import OBSERVATION_KEYS, AngleSinCos, observation_transforms
+
+__all__ = ["OBSERVATION_KEYS", "AngleSinCos", "RotaryPendulumEnv", "make_env", "observation_transforms"]

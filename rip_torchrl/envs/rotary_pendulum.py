@@ -1,0 +1,244 @@
+"""`RotaryPendulumEnv`: the TorchRL adapter joining the plant (physics) and the task.
+
+Keys (each with the env's batch dims in front):
+- `state` [5]: true plant state [theta, phi, dtheta, dphi, current] (rad, rad/s, A);
+- `arm_angle`, `pendulum_angle`, `arm_velocity`, `pendulum_velocity` [1]: what
+  the sensors report (equal to the true state with ideal sensors);
+- `previous_action` [1]: the action of the step before (u_{k-1} of eq. 16), 0 at reset;
+- `voltage` [1]: the voltage the amplifier applied during the step that led here (V);
+- `step_count` [1]: steps since reset;
+- `action` [1] in [-1, 1] (values outside are clipped); motor voltage = action * max_voltage;
+- `sensor_angles`, `sensor_velocities` [2]: the velocity estimator's memory (non-ideal sensors only);
+- `action_queue` [delay]: actions waiting to be applied (action delay only).
+
+An episode is truncated after `episode_time / period` steps and terminated when
+the arm leaves its hardware travel +-arm.limit.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from rip_torchrl.plant.dynamics import Coefficients, coefficients_from_physical, physical_vector
+from rip_torchrl.plant.params import PlantParams
+from rip_torchrl.plant.sensors import SensorModel
+from rip_torchrl.plant.simulator import MotorModel, Simulator
+from rip_torchrl.task.randomization import DomainRandomization
+from rip_torchrl.task.reset import ResetDistribution
+from rip_torchrl.task.reward import RewardWeights, SwingUpReward
+
+MEASURED_KEYS = ("arm_angle", "pendulum_angle", "arm_velocity", "pendulum_velocity")
+
+
+class RotaryPendulumEnv(EnvBase):
+    """Batched rotary inverted pendulum.
+
+    Args:
+        plant: nominal plant parameters (`load_plant("seed_rip")`).
+        reward: weights of eq. 20 (`conf/reward/`).
+        batch_size: leading batch shape, e.g. `()` or `(16,)`.
+        period: control period Ts (s). episode_time: Tf (s).
+        substeps, motor_model, compile: integration options of `Simulator`.
+        reset: initial-state distribution (default: the seed's).
+        sensors: measurement model (default: ideal).
+        action_delay: the action is applied this many steps late (0 = none).
+        randomization: per-episode parameter randomization (default: off).
+        dtype: float32 or float64 for state and observations.
+        seed: seed of the env's own `torch.Generator`.
+    """
+
+    batch_locked = True
+
+    def __init__(
+        self,
+        plant: PlantParams,
+        reward: RewardWeights,
+        *,
+        batch_size: Sequence[int] | torch.Size = (),
+        period: float = 0.005,
+        episode_time: float = 5.0,
+        substeps: int = 4,
+        motor_model: MotorModel = "auto",
+        compile: bool = False,
+        reset: ResetDistribution | None = None,
+        sensors: SensorModel | None = None,
+        action_delay: int = 0,
+        randomization: DomainRandomization | None = None,
+        dtype: torch.dtype = torch.float32,
+        seed: int | None = None,
+    ) -> None:
+        super().__init__(batch_size=torch.Size(batch_size), device="cpu")
+        if dtype not in (torch.float32, torch.float64):
+            raise ValueError(f"dtype = {dtype}: expected torch.float32 or torch.float64")
+        if action_delay < 0:
+            raise ValueError(f"action_delay = {action_delay}: must be >= 0 steps")
+        max_steps = round(episode_time / period)
+        if max_steps < 1 or not math.isclose(max_steps * period, episode_time, rel_tol=1e-9):
+            raise ValueError(f"episode_time = {episode_time} s is not a whole number of periods of {period} s")
+        self.plant = plant
+        self.simulator = Simulator(plant, period=period, substeps=substeps, motor_model=motor_model, compile=compile)
+        self.reward_function = SwingUpReward(reward)
+        self.reset_distribution = reset or ResetDistribution()
+        self.sensors = sensors or SensorModel()
+        self.action_delay = action_delay
+        self.randomization = randomization or DomainRandomization()
+        self.period = period
+        self.max_steps = max_steps
+        self.state_dtype = dtype
+        self._nominal_physical = physical_vector(plant, dtype=torch.float64)
+        self._coefficients = self._lump(self._nominal_physical.expand(*self.batch_size, -1))
+        self._generator = torch.Generator()
+        self._make_specs()
+        self.set_seed(0 if seed is None else seed)
+
+    # ---------------------------------------------------------------- specs
+    def _make_specs(self) -> None:
+        shape = self.batch_size
+        dtype = self.state_dtype
+        observation = {
+            "state": Unbounded((*shape, 5), dtype=dtype),
+            **{key: Unbounded((*shape, 1), dtype=dtype) for key in MEASURED_KEYS},
+            "previous_action": Bounded(-1.0, 1.0, (*shape, 1), dtype=dtype),
+            "voltage": Unbounded((*shape, 1), dtype=dtype),
+            "step_count": Bounded(0, self.max_steps, (*shape, 1), dtype=torch.int64),
+        }
+        if not self.sensors.ideal:
+            observation["sensor_angles"] = Unbounded((*shape, 2), dtype=dtype)
+            observation["sensor_velocities"] = Unbounded((*shape, 2), dtype=dtype)
+        if self.action_delay:
+            observation["action_queue"] = Bounded(-1.0, 1.0, (*shape, self.action_delay), dtype=dtype)
+        self.observation_spec = Composite(observation, shape=shape)
+        self.action_spec = Bounded(-1.0, 1.0, (*shape, 1), dtype=dtype)
+        self.reward_spec = Unbounded((*shape, 1), dtype=dtype)
+        self.done_spec = Composite(
+            {key: Categorical(2, (*shape, 1), dtype=torch.bool) for key in ("done", "terminated", "truncated")},
+            shape=shape,
+        )
+
+    def _set_seed(self, seed: int | None) -> None:
+        self._generator.manual_seed(int(seed) if seed is not None else torch.seed())
+
+    def _lump(self, physical: torch.Tensor) -> Coefficients:
+        return Coefficients(*(value.to(self.state_dtype) for value in coefficients_from_physical(physical)))
+
+    @property
+    def coefficients(self) -> Coefficients:
+        """The lumped plant constants in use, one row per env (domain randomization changes them at reset)."""
+        return self._coefficients
+
+    # ---------------------------------------------------------------- reset
+    def _reset(self, tensordict: TensorDictBase | None, **kwargs) -> TensorDictBase:
+        shape = self.batch_size
+        mask = None
+        if tensordict is not None and "_reset" in tensordict.keys() and "state" in tensordict.keys():
+            mask = tensordict["_reset"].reshape(shape)
+            if mask.all():
+                mask = None
+        count = shape.numel() if mask is None else int(mask.sum())
+        fresh_state = self.reset_distribution.sample(torch.Size([count]), self._generator, self.state_dtype)
+        if self.randomization.enabled:
+            physical = self.randomization.sample(self._nominal_physical, torch.Size([count]), self._generator)
+            self._reset_coefficients(physical, mask)
+        fresh = self._initial_outputs(fresh_state)
+        if mask is None:
+            return TensorDict(
+                {key: value.reshape(*shape, *value.shape[1:]) for key, value in fresh.items()}, batch_size=shape
+            )
+        out = tensordict.select(*fresh.keys()).clone()
+        for key, value in fresh.items():
+            out[key][mask] = value
+        return out
+
+    def _reset_coefficients(self, physical: torch.Tensor, mask: torch.Tensor | None) -> None:
+        fresh = self._lump(physical)
+        if mask is None:
+            self._coefficients = Coefficients(*(value.reshape(self.batch_size) for value in fresh))
+            return
+        merged = []
+        for current, new in zip(self._coefficients, fresh, strict=True):
+            current = current.clone()
+            current[mask] = new
+            merged.append(current)
+        self._coefficients = Coefficients(*merged)
+
+    def _initial_outputs(self, state: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Outputs at reset for a flat batch of initial states [n, 5]."""
+        n, dtype = state.shape[0], self.state_dtype
+        zeros = torch.zeros(n, 1, dtype=dtype)
+        outputs = {
+            "state": state,
+            "previous_action": zeros,
+            "voltage": zeros,
+            "step_count": torch.zeros(n, 1, dtype=torch.int64),
+        }
+        if self.sensors.ideal:
+            angles, velocities = state[:, 0:2], state[:, 2:4]
+        else:
+            angles = self.sensors.measure_angles(state[:, 0:2], self._generator)
+            velocities = torch.zeros_like(angles)
+            outputs["sensor_angles"] = angles
+            outputs["sensor_velocities"] = velocities
+        outputs.update(self._measured(angles, velocities))
+        if self.action_delay:
+            outputs["action_queue"] = torch.zeros(n, self.action_delay, dtype=dtype)
+        return outputs
+
+    @staticmethod
+    def _measured(angles: torch.Tensor, velocities: torch.Tensor) -> dict[str, torch.Tensor]:
+        return {
+            "arm_angle": angles[..., 0:1],
+            "pendulum_angle": angles[..., 1:2],
+            "arm_velocity": velocities[..., 0:1],
+            "pendulum_velocity": velocities[..., 1:2],
+        }
+
+    # ----------------------------------------------------------------- step
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict["action"]
+        state = tensordict["state"]
+        if not bool(torch.isfinite(action).all()):
+            raise ValueError(f"RotaryPendulumEnv.step: 'action' holds a non-finite value: {action.flatten()[:8]}")
+        if not bool(torch.isfinite(state).all()):
+            raise ValueError(f"RotaryPendulumEnv.step: 'state' holds a non-finite value: {state.reshape(-1, 5)[:4]}")
+        action = action.clamp(-1.0, 1.0)
+        out = {}
+        if self.action_delay:
+            queue = tensordict["action_queue"]
+            applied = queue[..., 0:1]
+            out["action_queue"] = torch.cat((queue[..., 1:], action), dim=-1)
+        else:
+            applied = action
+        k = self._coefficients
+        voltage = (applied.squeeze(-1) * k.max_voltage).unsqueeze(-1)
+        next_state = self.simulator.step(state, voltage.squeeze(-1), k)
+        if self.sensors.ideal:
+            angles, velocities = next_state[..., 0:2], next_state[..., 2:4]
+        else:
+            angles = self.sensors.measure_angles(next_state[..., 0:2], self._generator)
+            velocities = self.sensors.estimate_velocities(
+                angles, tensordict["sensor_angles"], tensordict["sensor_velocities"], self.period
+            )
+            out["sensor_angles"] = angles
+            out["sensor_velocities"] = velocities
+        terminated = next_state[..., 0:1].abs() > self.plant.arm.limit
+        step_count = tensordict["step_count"] + 1
+        truncated = step_count >= self.max_steps
+        reward = self.reward_function(next_state, action, tensordict["previous_action"], terminated)
+        out.update(
+            state=next_state,
+            previous_action=action,
+            voltage=voltage,
+            step_count=step_count,
+            reward=reward,
+            terminated=terminated,
+            truncated=truncated,
+            done=terminated | truncated,
+            **self._measured(angles, velocities),
+        )
+        return TensorDict(out, batch_size=self.batch_size)

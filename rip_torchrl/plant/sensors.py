@@ -1,0 +1,68 @@
+"""What the controller measures: encoder angles and velocity estimates.
+
+Ideal sensors (the default) report the true angles and velocities. Otherwise
+angles are quantized like an incremental encoder (count = floor(angle /
+resolution)), optional Gaussian noise is added, and velocities are estimated
+the way firmware does: a finite difference of successive measured angles over
+the control period, through a first-order low-pass filter
+
+    v_k = a v_{k-1} + (1 - a) (angle_k - angle_{k-1}) / Ts,   a = exp(-2 pi f_c Ts).
+
+The filter starts at rest at every reset (the firmware knows no better).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """counts_per_revolution: encoder counts per revolution (0 = no quantization);
+    angle_noise_std: Gaussian noise on each angle (rad); velocity_cutoff_hz: the
+    estimator's low-pass cutoff (Hz)."""
+
+    counts_per_revolution: int = 0
+    angle_noise_std: float = 0.0
+    velocity_cutoff_hz: float = 50.0
+
+    def __post_init__(self) -> None:
+        if self.counts_per_revolution < 0:
+            raise ValueError(f"sensors.counts_per_revolution = {self.counts_per_revolution}: must be >= 0")
+        if not (math.isfinite(self.angle_noise_std) and self.angle_noise_std >= 0):
+            raise ValueError(f"sensors.angle_noise_std = {self.angle_noise_std}: must be finite and >= 0")
+        if not (math.isfinite(self.velocity_cutoff_hz) and self.velocity_cutoff_hz > 0):
+            raise ValueError(f"sensors.velocity_cutoff_hz = {self.velocity_cutoff_hz}: must be finite and > 0")
+
+    @property
+    def ideal(self) -> bool:
+        return self.counts_per_revolution == 0 and self.angle_noise_std == 0.0
+
+    @property
+    def resolution(self) -> float:
+        """One encoder count (rad)."""
+        return 2.0 * math.pi / self.counts_per_revolution
+
+    def measure_angles(self, angles: Tensor, generator: torch.Generator) -> Tensor:
+        """Measured [theta, phi] from true angles [..., 2] (rad)."""
+        if self.angle_noise_std > 0:
+            noise = torch.randn(angles.shape, generator=generator, dtype=angles.dtype)
+            angles = angles + self.angle_noise_std * noise
+        if self.counts_per_revolution:
+            angles = torch.floor(angles / self.resolution) * self.resolution
+        return angles
+
+    def filter_coefficient(self, period: float) -> float:
+        """The low-pass pole a of the velocity estimator for control period `period` (s)."""
+        return math.exp(-2.0 * math.pi * self.velocity_cutoff_hz * period)
+
+    def estimate_velocities(
+        self, angles: Tensor, previous_angles: Tensor, previous_velocities: Tensor, period: float
+    ) -> Tensor:
+        """Filtered finite-difference velocities [..., 2] (rad/s)."""
+        a = self.filter_coefficient(period)
+        return a * previous_velocities + (1.0 - a) * (angles - previous_angles) / period

@@ -1,0 +1,77 @@
+"""The reward of eq. 20 of the seed paper.
+
+    r_k = P_k - (a1 theta^2 + a2 phi^2 + a3 dtheta^2 + a4 dphi^2
+                 + a5 u_{k-1}^2 + a6 (u_{k-1} - u_{k-2})^2)
+
+with phi wrapped to [-pi, pi) (0 upright), u the normalized action, and the
+baseline P_k = `baseline` while |theta| <= theta_max and |dtheta| <= dtheta_max,
+else 0 (eq. 19). In TorchRL terms the reward of a step uses the state it
+reaches, the action it applied and the action of the step before.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor, nn
+
+
+def wrap_angle(angle: Tensor) -> Tensor:
+    """Angle wrapped to [-pi, pi) (rad)."""
+    return torch.remainder(angle + math.pi, 2.0 * math.pi) - math.pi
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weights of eq. 20 and the baseline of eq. 19 (see `conf/reward/`)."""
+
+    arm_angle: float  # a1 (1/rad^2)
+    pendulum_angle: float  # a2 (1/rad^2)
+    arm_velocity: float  # a3 (s^2/rad^2)
+    pendulum_velocity: float  # a4 (s^2/rad^2)
+    action: float  # a5
+    action_change: float  # a6
+    baseline: float = 1.0  # P_k when inside the bounds
+    baseline_arm_angle: float = 5 * math.pi / 8  # theta_max (rad)
+    baseline_arm_velocity: float = 30.0  # dtheta_max (rad/s)
+    termination: float = 0.0  # added on the step that leaves the arm's hardware travel
+
+    def __post_init__(self) -> None:
+        for name, value in vars(self).items():
+            if not math.isfinite(value):
+                raise ValueError(f"reward.{name} = {value}: must be finite")
+        for name in ("arm_angle", "pendulum_angle", "arm_velocity", "pendulum_velocity", "action", "action_change"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"reward.{name} = {getattr(self, name)}: a cost weight must be >= 0")
+
+
+class SwingUpReward(nn.Module):
+    """Eq. 20 as a batched module: inputs [..., 1] tensors, output [..., 1]."""
+
+    def __init__(self, weights: RewardWeights) -> None:
+        super().__init__()
+        self.weights = weights
+
+    def forward(
+        self,
+        state: Tensor,
+        action: Tensor,
+        previous_action: Tensor,
+        terminated: Tensor,
+    ) -> Tensor:
+        """Reward for reaching `state` [..., 5] with `action` after `previous_action` ([..., 1])."""
+        w = self.weights
+        theta, phi, dtheta, dphi = state[..., 0:1], state[..., 1:2], state[..., 2:3], state[..., 3:4]
+        phi = wrap_angle(phi)
+        cost = (
+            w.arm_angle * theta * theta
+            + w.pendulum_angle * phi * phi
+            + w.arm_velocity * dtheta * dtheta
+            + w.pendulum_velocity * dphi * dphi
+            + w.action * action * action
+            + w.action_change * (action - previous_action) ** 2
+        )
+        inside = (theta.abs() <= w.baseline_arm_angle) & (dtheta.abs() <= w.baseline_arm_velocity)
+        return w.baseline * inside.to(cost.dtype) - cost + w.termination * terminated.to(cost.dtype)
