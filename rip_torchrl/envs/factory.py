@@ -21,9 +21,7 @@ _DTYPES = {"float32": torch.float32, "float64": torch.float64}
 _SCALAR_OPTIONS = ("period", "episode_time", "substeps", "motor_model", "compile", "action_delay")
 
 
-def make_base_env(
-    cfg: DictConfig, batch_size: Sequence[int] = (), seed: int | None = None
-) -> RotaryPendulumEnv:
+def make_base_env(cfg: DictConfig, batch_size: Sequence[int] = (), seed: int | None = None) -> RotaryPendulumEnv:
     """The untransformed env from `cfg.plant`, `cfg.reward` and `cfg.env`."""
     plant_name = cfg.plant.get("name", "?")
     plant = plant_from_mapping(to_mapping(cfg.plant), source=f"conf/plant/{plant_name}.yaml")

@@ -134,9 +134,12 @@ class RotaryPendulumEnv(EnvBase):
 
     # ---------------------------------------------------------------- reset
     def _reset(self, tensordict: TensorDictBase | None, **kwargs) -> TensorDictBase:
+        # TorchRL hands a partial reset only the "_reset" mask and merges the
+        # rows we return into the old tensordict; rows outside the mask are
+        # placeholders. Random draws are made for the reset rows only.
         shape = self.batch_size
         mask = None
-        if tensordict is not None and "_reset" in tensordict.keys() and "state" in tensordict.keys():
+        if tensordict is not None and "_reset" in tensordict:
             mask = tensordict["_reset"].reshape(shape)
             if mask.all():
                 mask = None
@@ -145,14 +148,14 @@ class RotaryPendulumEnv(EnvBase):
         if self.randomization.enabled:
             physical = self.randomization.sample(self._nominal_physical, torch.Size([count]), self._generator)
             self._reset_coefficients(physical, mask)
-        fresh = self._initial_outputs(fresh_state)
+        fresh = TensorDict(self._initial_outputs(fresh_state), batch_size=[count])
         if mask is None:
-            return TensorDict(
-                {key: value.reshape(*shape, *value.shape[1:]) for key, value in fresh.items()}, batch_size=shape
-            )
-        out = tensordict.select(*fresh.keys()).clone()
-        for key, value in fresh.items():
-            out[key][mask] = value
+            return fresh.reshape(shape)
+        out = TensorDict(
+            {key: torch.zeros(*shape, *value.shape[1:], dtype=value.dtype) for key, value in fresh.items()},
+            batch_size=shape,
+        )
+        out[mask] = fresh
         return out
 
     def _reset_coefficients(self, physical: torch.Tensor, mask: torch.Tensor | None) -> None:

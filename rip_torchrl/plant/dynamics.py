@@ -85,20 +85,20 @@ def physical_vector(params: PlantParams, dtype: torch.dtype = torch.float32) -> 
 
 def coefficients_from_physical(physical: Tensor) -> Coefficients:
     """Lump physical parameters [..., len(PHYSICAL_KEYS)] into `Coefficients` of shape [...]."""
-    (g, arm_length, arm_inertia, arm_damping, mass, com, pendulum_inertia, pendulum_damping,
-     resistance, inductance, torque_constant, back_emf_constant, rotor_inertia, max_voltage) = physical.unbind(-1)  # fmt: skip
+    values = dict(zip(PHYSICAL_KEYS, physical.unbind(-1), strict=True))
+    mass, com, arm_length = values["pendulum.mass"], values["pendulum.com"], values["arm.length"]
     return Coefficients(
-        arm_side_inertia=arm_inertia + rotor_inertia + mass * arm_length**2,
-        pendulum_pivot_inertia=pendulum_inertia + mass * com**2,
+        arm_side_inertia=values["arm.inertia"] + values["motor.rotor_inertia"] + mass * arm_length**2,
+        pendulum_pivot_inertia=values["pendulum.inertia"] + mass * com**2,
         coupling=mass * arm_length * com,
-        gravity_torque=mass * g * com,
-        arm_damping=arm_damping,
-        pendulum_damping=pendulum_damping,
-        torque_constant=torque_constant,
-        back_emf_constant=back_emf_constant,
-        resistance=resistance,
-        inductance=inductance,
-        max_voltage=max_voltage,
+        gravity_torque=mass * values["g"] * com,
+        arm_damping=values["arm.damping"],
+        pendulum_damping=values["pendulum.damping"],
+        torque_constant=values["motor.torque_constant"],
+        back_emf_constant=values["motor.back_emf_constant"],
+        resistance=values["motor.resistance"],
+        inductance=values["motor.inductance"],
+        max_voltage=values["motor.max_voltage"],
     )
 
 
@@ -138,9 +138,7 @@ def accelerations(
         + k.coupling * s * pendulum_velocity * pendulum_velocity
     )
     rhs_pendulum = (
-        -k.pendulum_damping * pendulum_velocity
-        + jp * s * co * arm_velocity * arm_velocity
-        + k.gravity_torque * s
+        -k.pendulum_damping * pendulum_velocity + jp * s * co * arm_velocity * arm_velocity + k.gravity_torque * s
     )
     det = m11 * jp - m12 * m12
     arm_acceleration = (jp * rhs_arm - m12 * rhs_pendulum) / det

@@ -160,18 +160,14 @@ def _check_physical(params: PlantParams, source: str) -> None:
     pendulum = params.pendulum
     if pendulum.com > pendulum.length:
         raise PlantConfigError(
-            f"{source}: key 'pendulum.com' = {pendulum.com!r} lies beyond "
-            f"'pendulum.length' = {pendulum.length!r}"
+            f"{source}: key 'pendulum.com' = {pendulum.com!r} lies beyond 'pendulum.length' = {pendulum.length!r}"
         )
     if pendulum.inertia + pendulum.mass * pendulum.com**2 <= 0.0:
         raise PlantConfigError(
-            f"{source}: keys 'pendulum.inertia' and 'pendulum.mass' give a pendulum "
-            "without inertia about its pivot"
+            f"{source}: keys 'pendulum.inertia' and 'pendulum.mass' give a pendulum without inertia about its pivot"
         )
     if params.arm.inertia + params.motor.rotor_inertia <= 0.0:
-        raise PlantConfigError(
-            f"{source}: keys 'arm.inertia' and 'motor.rotor_inertia' give an arm without inertia"
-        )
+        raise PlantConfigError(f"{source}: keys 'arm.inertia' and 'motor.rotor_inertia' give an arm without inertia")
 
 
 def plant_from_mapping(mapping: Mapping[str, Any], source: str = "<mapping>") -> PlantParams:

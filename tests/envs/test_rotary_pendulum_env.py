@@ -1,0 +1,180 @@
+"""The TorchRL environment: specs, seeding, partial resets, episodes, bad input, sim-to-real options."""
+
+import math
+
+import pytest
+import torch
+from torchrl.envs import check_env_specs
+
+from rip_torchrl.config import compose_config
+from rip_torchrl.envs.factory import make_base_env, make_env
+from rip_torchrl.envs.transforms import OBSERVATION_KEYS
+
+SIM2REAL = ["env=sim2real", "env.sensors.angle_noise_std=0.001"]
+
+
+def _env(overrides=(), batch_size=(), seed=0, transformed=True):
+    cfg = compose_config(list(overrides))
+    return (make_env if transformed else make_base_env)(cfg, batch_size=batch_size, seed=seed)
+
+
+@pytest.mark.parametrize("batch_size", [(), (1,), (16,)])
+@pytest.mark.parametrize("overrides", [[], SIM2REAL, ["plant=qube_servo2"]], ids=["default", "sim2real", "qube"])
+def test_check_env_specs(batch_size, overrides):
+    env = _env(overrides, batch_size)
+    check_env_specs(env, seed=1)
+    assert env.observation_spec["observation"].shape == (*batch_size, 7)
+
+
+def test_observation_is_eq_16_in_order():
+    env = _env(batch_size=(4,))
+    rollout = env.rollout(20, break_when_any_done=False)
+    obs = rollout["next", "observation"]
+    theta, phi = rollout["next", "arm_angle"], rollout["next", "pendulum_angle"]
+    expected = torch.cat(
+        (
+            torch.sin(theta),
+            torch.cos(theta),
+            rollout["next", "arm_velocity"],
+            torch.sin(phi),
+            torch.cos(phi),
+            rollout["next", "pendulum_velocity"],
+            rollout["action"].clamp(-1, 1),
+        ),
+        dim=-1,
+    )
+    torch.testing.assert_close(obs, expected)
+    assert OBSERVATION_KEYS[-1] == "previous_action"
+    # At reset u_prev is zero and the sin/cos entries exist.
+    first = rollout["observation"][:, 0]
+    assert (first[:, 6] == 0).all()
+    torch.testing.assert_close(first[:, 0] ** 2 + first[:, 1] ** 2, torch.ones(4))
+
+
+def test_raw_state_stays_available():
+    rollout = _env(batch_size=(2,)).rollout(5)
+    assert rollout["next", "state"].shape == (2, 5, 5)
+    torch.testing.assert_close(rollout["next", "state"][..., 0:1], rollout["next", "arm_angle"])
+
+
+def _random_rollout(env, steps, seed):
+    generator = torch.Generator().manual_seed(seed)
+    td = env.reset()
+    states = []
+    for _ in range(steps):
+        td["action"] = torch.rand(env.action_spec.shape, generator=generator) * 2 - 1
+        td = env.step(td)["next"]
+        states.append(td["state"])
+    return torch.stack(states)
+
+
+@pytest.mark.parametrize("overrides", [[], SIM2REAL], ids=["default", "sim2real"])
+def test_same_seed_same_trajectory(overrides):
+    first = _random_rollout(_env(overrides, (8,), seed=7), 50, seed=3)
+    second = _random_rollout(_env(overrides, (8,), seed=7), 50, seed=3)
+    other = _random_rollout(_env(overrides, (8,), seed=8), 50, seed=3)
+    torch.testing.assert_close(first, second, rtol=0, atol=0)
+    assert not torch.allclose(first, other)
+
+
+@pytest.mark.parametrize("overrides", [[], SIM2REAL], ids=["default", "sim2real"])
+def test_partial_reset_changes_only_masked_rows(overrides):
+    env = _env(overrides, (4,), seed=2)
+    td = env.reset()
+    for _ in range(10):
+        td["action"] = torch.full((4, 1), 0.3)
+        td = env.step(td)["next"]
+    before = td.clone()
+    coefficients_before = env.base_env.coefficients
+    mask = torch.tensor([[True], [False], [True], [False]])
+    td["_reset"] = mask
+    after = env.reset(td)
+    rows = mask.squeeze(-1)
+    for key in ("state", "observation", "step_count", "previous_action"):
+        torch.testing.assert_close(after[key][~rows], before[key][~rows], rtol=0, atol=0)
+    assert (after["step_count"][rows] == 0).all()
+    assert (after["previous_action"][rows] == 0).all()
+    assert not torch.allclose(after["state"][rows], before["state"][rows])
+    for old, new in zip(coefficients_before, env.base_env.coefficients, strict=True):
+        if old.dim():
+            torch.testing.assert_close(new[~rows], old[~rows], rtol=0, atol=0)
+
+
+def test_episode_truncates_after_tf_and_termination_is_distinct():
+    env = _env(["env.reset.arm_angle=[0,0]", "env.reset.pendulum_angle=[3.14159265,3.14159265]"], (2,))
+    rollout = env.rollout(2000, policy=lambda td: td.set("action", torch.zeros(2, 1)), break_when_any_done=True)
+    assert rollout.shape == (2, 1000)
+    assert rollout["next", "truncated"][:, -1].all()
+    assert not rollout["next", "terminated"].any()
+    assert not rollout["next", "truncated"][:, :-1].any()
+
+    pushed = env.rollout(2000, policy=lambda td: td.set("action", torch.ones(2, 1)), break_when_any_done=True)
+    assert pushed["next", "terminated"][:, -1].all()
+    assert not pushed["next", "truncated"].any()
+    assert pushed["next", "state"][:, -1, 0].abs().min() > math.pi / 3
+
+
+def test_non_finite_action_or_state_is_an_error_that_names_it():
+    env = _env(batch_size=(2,))
+    td = env.reset()
+    td["action"] = torch.tensor([[0.0], [float("nan")]])
+    with pytest.raises(ValueError, match="'action'"):
+        env.step(td)
+    td = env.reset()
+    td["action"] = torch.zeros(2, 1)
+    td["state"][0, 3] = float("inf")
+    with pytest.raises(ValueError, match="'state'"):
+        env.step(td)
+
+
+def test_action_outside_unit_interval_is_clipped():
+    env = _env(batch_size=(1,), seed=5, transformed=False)
+    td = env.reset()
+    big = env.step(td.clone().set("action", torch.full((1, 1), 7.0)))["next"]
+    one = env.step(td.clone().set("action", torch.ones(1, 1)))["next"]
+    torch.testing.assert_close(big["state"], one["state"])
+    assert big["voltage"].item() == pytest.approx(24.0)
+    assert big["previous_action"].item() == 1.0
+
+
+def test_encoder_quantization_and_velocity_estimate():
+    env = _env(["env.sensors.counts_per_revolution=2048"], (3,), transformed=False)
+    resolution = 2 * math.pi / 2048
+    td = env.reset()
+    previous = td["sensor_angles"]
+    td["action"] = torch.full((3, 1), 0.5)
+    nxt = env.step(td)["next"]
+    counts = nxt["sensor_angles"] / resolution
+    torch.testing.assert_close(counts, counts.round(), rtol=0, atol=1e-3)
+    assert (nxt["sensor_angles"] - nxt["state"][:, :2]).abs().max() <= resolution
+    a = math.exp(-2 * math.pi * 50.0 * 0.005)
+    expected = (1 - a) * (nxt["sensor_angles"] - previous) / 0.005
+    torch.testing.assert_close(nxt["sensor_velocities"], expected)
+    torch.testing.assert_close(nxt["arm_velocity"], expected[:, 0:1])
+
+
+def test_action_delay_applies_actions_k_steps_late():
+    env = _env(["env.action_delay=2"], (1,), transformed=False)
+    td = env.reset()
+    voltages = []
+    for action in (0.1, 0.2, 0.3, 0.4):
+        td["action"] = torch.tensor([[action]])
+        td = env.step(td)["next"]
+        voltages.append(td["voltage"].item())
+    assert voltages == pytest.approx([0.0, 0.0, 0.1 * 24, 0.2 * 24])
+
+
+def test_domain_randomization_gives_each_env_its_own_plant():
+    env = _env(["env.randomization.relative_range=0.2"], (64,), transformed=False)
+    env.reset()
+    k = env.coefficients
+    assert k.coupling.shape == (64,)
+    nominal = make_base_env(compose_config(), batch_size=(1,)).coefficients
+    ratio = k.gravity_torque / nominal.gravity_torque
+    assert ratio.std() > 0.05
+    assert ((k.resistance / nominal.resistance - 1).abs() <= 0.2 + 1e-6).all()
+
+
+def test_unknown_env_key_is_a_clear_error():
+    with pytest.raises(ValueError, match=r"env\.sensors: unknown key\(s\) count"):
+        _env(["+env.sensors.count=3"])
