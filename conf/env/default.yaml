@@ -3,7 +3,7 @@ period: 0.005              # Ts (s), 200 Hz
 episode_time: 5.0          # Tf (s): 1000 steps, then truncation
 substeps: 4                # RK4 steps per period (1.25 ms); docs/model.md has the error study
 motor_model: auto          # auto | dynamic | quasi_static (rip_torchrl/plant/simulator.py)
-compile: false             # torch.compile the RK4 period (fast after a ~15 s warm-up per shape)
+compile_dynamics: false    # torch.compile the RK4 period (fast after a ~15 s warm-up per shape)
 dtype: float32
 action_delay: 0            # steps between the policy's action and the amplifier
 reset:                     # seed's localResetFcn: uniform ranges (rad, rad/s)

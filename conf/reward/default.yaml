@@ -1,11 +1,20 @@
-# placeholder, calibrated below
-arm_angle: 0.01
-pendulum_angle: 0.05
-arm_velocity: 0.0005
-pendulum_velocity: 0.0005
-action: 0.01
-action_change: 0.01
-baseline: 1.0
-baseline_arm_angle: 1.0471976
-baseline_arm_velocity: 30.0
+# Default weights of eq. 20, chosen so that the seed's stopping rule (mean
+# return >= 860 over a window of 10 episodes) means reliable swing-up and
+# balance (docs/reward.md has the arithmetic and the measured returns):
+# - upright, centred and still earns the baseline, 1 per step (max return 1000);
+# - hanging costs 0.05 pi^2 = 0.49 per step: an episode that never swings up
+#   scores about 510, so one failure in ten pulls a window of otherwise good
+#   episodes (~900) down to ~860;
+# - a swing-up of 1.5-2.2 s costs 90-140 in all.
+# Every per-step reward stays positive while the arm is inside its travel, so
+# ending an episode early at the arm limit is never a way out of costs.
+arm_angle: 0.2             # alpha1 (1/rad^2): keeps the arm centred while balancing
+pendulum_angle: 0.05       # alpha2 (1/rad^2), phi wrapped to [-pi, pi)
+arm_velocity: 0.001        # alpha3 (s^2/rad^2)
+pendulum_velocity: 0.001   # alpha4 (s^2/rad^2)
+action: 0.01               # alpha5
+action_change: 0.01        # alpha6
+baseline: 1.0              # P_k of eq. 19
+baseline_arm_angle: 1.0471976   # theta_max: the seed's arm travel pi/3 (rad)
+baseline_arm_velocity: 30.0     # dtheta_max (rad/s)
 termination: 0.0

@@ -18,7 +18,7 @@ from rip_torchrl.task.reset import ResetDistribution
 from rip_torchrl.task.reward import RewardWeights
 
 _DTYPES = {"float32": torch.float32, "float64": torch.float64}
-_SCALAR_OPTIONS = ("period", "episode_time", "substeps", "motor_model", "compile", "action_delay")
+_SCALAR_OPTIONS = ("period", "episode_time", "substeps", "motor_model", "compile_dynamics", "action_delay")
 
 
 def make_base_env(cfg: DictConfig, batch_size: Sequence[int] = (), seed: int | None = None) -> RotaryPendulumEnv:

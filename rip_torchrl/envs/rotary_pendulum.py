@@ -44,7 +44,8 @@ class RotaryPendulumEnv(EnvBase):
         reward: weights of eq. 20 (`conf/reward/`).
         batch_size: leading batch shape, e.g. `()` or `(16,)`.
         period: control period Ts (s). episode_time: Tf (s).
-        substeps, motor_model, compile: integration options of `Simulator`.
+        substeps, motor_model: integration options of `Simulator`; compile_dynamics: its
+            `compile` (TorchRL's env metaclass reserves the name `compile`).
         reset: initial-state distribution (default: the seed's).
         sensors: measurement model (default: ideal).
         action_delay: the action is applied this many steps late (0 = none).
@@ -65,7 +66,7 @@ class RotaryPendulumEnv(EnvBase):
         episode_time: float = 5.0,
         substeps: int = 4,
         motor_model: MotorModel = "auto",
-        compile: bool = False,
+        compile_dynamics: bool = False,
         reset: ResetDistribution | None = None,
         sensors: SensorModel | None = None,
         action_delay: int = 0,
@@ -82,7 +83,7 @@ class RotaryPendulumEnv(EnvBase):
         if max_steps < 1 or not math.isclose(max_steps * period, episode_time, rel_tol=1e-9):
             raise ValueError(f"episode_time = {episode_time} s is not a whole number of periods of {period} s")
         self.plant = plant
-        self.simulator = Simulator(plant, period=period, substeps=substeps, motor_model=motor_model, compile=compile)
+        self.simulator = Simulator(plant, period=period, substeps=substeps, motor_model=motor_model)
         self.reward_function = SwingUpReward(reward)
         self.reset_distribution = reset or ResetDistribution()
         self.sensors = sensors or SensorModel()
@@ -94,6 +95,13 @@ class RotaryPendulumEnv(EnvBase):
         self._nominal_physical = physical_vector(plant, dtype=torch.float64)
         self._coefficients = self._lump(self._nominal_physical.expand(*self.batch_size, -1))
         self._generator = torch.Generator()
+        # One fused kernel for plant, termination and reward: the env step's
+        # eager overhead is otherwise several times the RK4 work at small batch.
+        self._transition = (
+            torch.compile(self._transition_eager, fullgraph=True, dynamic=False)
+            if compile_dynamics
+            else self._transition_eager
+        )
         self._make_specs()
         self.set_seed(0 if seed is None else seed)
 
@@ -202,6 +210,21 @@ class RotaryPendulumEnv(EnvBase):
         }
 
     # ----------------------------------------------------------------- step
+    def _transition_eager(
+        self,
+        state: torch.Tensor,
+        applied_action: torch.Tensor,
+        action: torch.Tensor,
+        previous_action: torch.Tensor,
+        k: Coefficients,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(next state, voltage, terminated, reward) for one period."""
+        voltage = applied_action * k.max_voltage.unsqueeze(-1)
+        next_state = self.simulator.step(state, voltage.squeeze(-1), k)
+        terminated = next_state[..., 0:1].abs() > self.plant.arm.limit
+        reward = self.reward_function(next_state, action, previous_action, terminated)
+        return next_state, voltage, terminated, reward
+
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict["action"]
         state = tensordict["state"]
@@ -217,9 +240,9 @@ class RotaryPendulumEnv(EnvBase):
             out["action_queue"] = torch.cat((queue[..., 1:], action), dim=-1)
         else:
             applied = action
-        k = self._coefficients
-        voltage = (applied.squeeze(-1) * k.max_voltage).unsqueeze(-1)
-        next_state = self.simulator.step(state, voltage.squeeze(-1), k)
+        next_state, voltage, terminated, reward = self._transition(
+            state, applied, action, tensordict["previous_action"], self._coefficients
+        )
         if self.sensors.ideal:
             angles, velocities = next_state[..., 0:2], next_state[..., 2:4]
         else:
@@ -229,10 +252,8 @@ class RotaryPendulumEnv(EnvBase):
             )
             out["sensor_angles"] = angles
             out["sensor_velocities"] = velocities
-        terminated = next_state[..., 0:1].abs() > self.plant.arm.limit
         step_count = tensordict["step_count"] + 1
         truncated = step_count >= self.max_steps
-        reward = self.reward_function(next_state, action, tensordict["previous_action"], terminated)
         out.update(
             state=next_state,
             previous_action=action,

@@ -1,0 +1,112 @@
+"""`make bench-sim`: env-steps/s of the raw batched dynamics and of the full TransformedEnv.
+
+Prints median (min-max) over several runs and, with --update, rewrites the
+simulator rows of BENCHMARKS.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import platform
+import statistics
+import subprocess
+import time
+from pathlib import Path
+
+import torch
+
+from rip_torchrl.config import compose_config
+from rip_torchrl.envs.factory import make_env
+from rip_torchrl.plant.dynamics import coefficients
+from rip_torchrl.plant.params import load_plant
+from rip_torchrl.plant.simulator import Simulator
+
+BEGIN, END = "<!-- bench-sim:begin -->", "<!-- bench-sim:end -->"
+
+
+def _median_rate(run, steps: int, batch: int, repeats: int) -> tuple[float, float, float]:
+    run(10)  # warm-up: compilation and allocator
+    rates = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        run(steps)
+        rates.append(steps * batch / (time.perf_counter() - start))
+    return statistics.median(rates), min(rates), max(rates)
+
+
+def bench_dynamics(batch: int, steps: int, repeats: int) -> tuple[float, float, float]:
+    plant = load_plant("seed_rip")
+    simulator = Simulator(plant, compile=True)
+    k = coefficients(plant)
+    state = torch.zeros(batch, 5)
+    state[:, 1] = 3.0
+    voltage = torch.full((batch,), 6.0)
+
+    def run(n: int) -> None:
+        nonlocal state
+        for _ in range(n):
+            state = simulator.step(state, voltage, k)
+
+    return _median_rate(run, steps, batch, repeats)
+
+
+def bench_env(batch: int, steps: int, repeats: int) -> tuple[float, float, float]:
+    env = make_env(compose_config(["env.compile_dynamics=true"]), batch_size=(batch,) if batch > 1 else ())
+    td = env.reset()
+    action = torch.full(env.action_spec.shape, 0.2)
+
+    def run(n: int) -> None:
+        nonlocal td
+        for _ in range(n):
+            td["action"] = action
+            _, td = env.step_and_maybe_reset(td)
+
+    return _median_rate(run, steps, batch, repeats)
+
+
+def machine() -> str:
+    model = next(
+        (
+            line.split(":", 1)[1].strip()
+            for line in Path("/proc/cpuinfo").read_text().splitlines()
+            if "model name" in line
+        ),
+        platform.processor(),
+    )
+    return f"{torch.get_num_threads()} threads / nproc {subprocess.check_output(['nproc']).decode().strip()}, {model}"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--update", type=Path, help="BENCHMARKS.md to rewrite")
+    args = parser.parse_args()
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    date = datetime.date.today().isoformat()
+    rows = []
+    cases = [
+        ("raw dynamics (Simulator, compiled)", bench_dynamics, {1: 2000, 16: 2000, 4096: 400}),
+        ("TransformedEnv (make_env, env.compile_dynamics=true)", bench_env, {1: 1000, 16: 1000, 4096: 200}),
+    ]
+    for what, bench, batches in cases:
+        for batch, steps in batches.items():
+            median, low, high = bench(batch, steps, args.repeats)
+            row = (
+                f"| {what}, batch {batch} | `make bench-sim` | {median:,.0f} env-steps/s "
+                f"({low:,.0f}-{high:,.0f}), N={args.repeats} | {machine()} | {date} | {commit} |"
+            )
+            print(row, flush=True)
+            rows.append(row)
+    if args.update:
+        text = args.update.read_text() if args.update.exists() else ""
+        block = "\n".join([BEGIN, *rows, END])
+        if BEGIN in text:
+            text = text[: text.index(BEGIN)] + block + text[text.index(END) + len(END) :]
+        else:
+            text += "\n" + block + "\n"
+        args.update.write_text(text)
+
+
+if __name__ == "__main__":
+    main()
