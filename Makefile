@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test lint bench-sim clean
+.PHONY: train test lint bench-sim clean
 
 # torch first and pinned: this release is on the machine's disk as a CPU build,
 # a bare `torch` resolved by pip would pull a multi-GB CUDA build.
@@ -14,6 +14,10 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet torch==2.13.0
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(STAMP)
+
+# The main job: TD3 on the default config (seed_rip), run dir under outputs/.
+train: $(STAMP)
+	$(BIN)/rip-train
 
 lint: $(STAMP)
 	$(BIN)/ruff check rip_torchrl tests benchmarks

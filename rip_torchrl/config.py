@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import typing
 from collections.abc import Mapping, Sequence
 from dataclasses import fields
 from pathlib import Path
@@ -39,10 +40,22 @@ def build_dataclass(cls: type, node: Any, group: str) -> Any:
     unknown = sorted(set(values) - known)
     if unknown:
         raise ConfigError(f"{group}: unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})")
+    hints = typing.get_type_hints(cls)
     for key, value in values.items():
         if isinstance(value, list):
-            values[key] = tuple(value)
+            value = values[key] = tuple(value)
+        _check_type(value, hints.get(key), f"{group}.{key}")
     try:
         return cls(**values)
     except (TypeError, ValueError) as error:
         raise ConfigError(f"{group}: {error}") from None
+
+
+def _check_type(value: Any, hint: Any, dotted_key: str) -> None:
+    """Reject a value whose kind does not match a simple annotation (int, float, bool, str)."""
+    if hint is float and not isinstance(value, bool) and isinstance(value, (int, float)):
+        return
+    if hint in (int, bool, str) and type(value) is not hint:
+        raise ConfigError(f"{dotted_key} = {value!r}: expected {hint.__name__}, got {type(value).__name__}")
+    if hint is float:
+        raise ConfigError(f"{dotted_key} = {value!r}: expected float, got {type(value).__name__}")

@@ -1,0 +1,13 @@
+# TD3 (seed Section II.B): twin critics, clipped double-Q, target policy
+# smoothing, delayed actor updates. Table II leaves gamma, tau and the noises
+# unstated; these are MATLAB's rlTD3AgentOptions defaults except policy_delay,
+# TD3's own 2.
+name: td3
+gamma: 0.99
+tau: 0.005                 # soft target update (eq. 14)
+policy_noise: 0.2          # target policy smoothing sigma (eq. 13)
+noise_clip: 0.5            # c of eq. 13
+policy_delay: 2            # actor and target updates every 2 critic updates
+exploration_sigma: 0.1     # Gaussian exploration noise on the action
+loss_function: l2          # squared Bellman error as in eq. 9 (TorchRL defaults to smooth_l1)
+hidden_sizes: [64, 64]     # seed Figs. 5-6: 64-64 ReLU actor and critics

@@ -1,0 +1,2 @@
+backend: csv               # csv | tensorboard (needs the tensorboard package)
+log_every_frames: 5000

@@ -1,0 +1,2 @@
+capacity: 1000000          # Table II buffer length
+batch_size: 128            # Table II mini-batch size

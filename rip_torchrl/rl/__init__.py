@@ -1,0 +1,1 @@
+"""The RL pipeline from TorchRL parts: networks, losses, collector, replay buffer, checkpoints."""

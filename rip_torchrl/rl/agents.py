@@ -1,0 +1,130 @@
+"""Networks and losses of the seed paper (Section III.B): `make_actor`, `make_critic`, `make_loss`.
+
+Actor: observation (7) -> 64 ReLU -> 64 ReLU -> 1 -> tanh. Critics: [observation,
+action] (8) -> 64 ReLU -> 64 ReLU -> 1. TD3 and DDPG use the deterministic actor;
+SAC a tanh-Gaussian one with the same trunk.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.data import TensorSpec
+from torchrl.modules import MLP, AdditiveGaussianModule, ProbabilisticActor, TanhNormal, ValueOperator
+from torchrl.objectives import DDPGLoss, LossModule, SACLoss, SoftUpdate, TD3Loss, ValueEstimators
+
+from rip_torchrl.envs.transforms import OBSERVATION_DIM
+
+ALGORITHMS = ("td3", "ddpg", "sac")
+
+
+@dataclass(frozen=True)
+class AlgoConfig:
+    """`conf/algo/*.yaml`."""
+
+    name: str
+    gamma: float
+    tau: float
+    policy_noise: float
+    noise_clip: float
+    policy_delay: int
+    exploration_sigma: float
+    loss_function: str
+    hidden_sizes: tuple[int, ...]
+
+    def __post_init__(self) -> None:
+        if self.name not in ALGORITHMS:
+            raise ValueError(f"name = {self.name!r}: expected one of {', '.join(ALGORITHMS)}")
+        if not 0 < self.gamma < 1:
+            raise ValueError(f"gamma = {self.gamma}: must be in (0, 1)")
+        if self.policy_delay < 1:
+            raise ValueError(f"policy_delay = {self.policy_delay}: must be >= 1")
+
+
+def _trunk(in_features: int, out_features: int, hidden_sizes: tuple[int, ...]) -> MLP:
+    # torchrl's MLP defaults to Tanh activations; the seed's networks use ReLU.
+    return MLP(
+        in_features=in_features, out_features=out_features, num_cells=list(hidden_sizes), activation_class=nn.ReLU
+    )
+
+
+def make_actor(algo: AlgoConfig, action_spec: TensorSpec) -> TensorDictModule:
+    """The policy: `observation` -> `action` in [-1, 1] (SAC: a tanh-Gaussian ProbabilisticActor)."""
+    if algo.name == "sac":
+        params = TensorDictModule(
+            nn.Sequential(_trunk(OBSERVATION_DIM, 2, algo.hidden_sizes), NormalParamExtractor()),
+            in_keys=["observation"],
+            out_keys=["loc", "scale"],
+        )
+        return ProbabilisticActor(
+            params,
+            in_keys=["loc", "scale"],
+            spec=action_spec,
+            distribution_class=TanhNormal,
+            distribution_kwargs={"low": -1.0, "high": 1.0},
+            return_log_prob=False,
+        )
+    return TensorDictModule(
+        nn.Sequential(_trunk(OBSERVATION_DIM, 1, algo.hidden_sizes), nn.Tanh()),
+        in_keys=["observation"],
+        out_keys=["action"],
+    )
+
+
+def make_critic(algo: AlgoConfig) -> ValueOperator:
+    """Q(observation, action) -> `state_action_value`."""
+    return ValueOperator(_trunk(OBSERVATION_DIM + 1, 1, algo.hidden_sizes), in_keys=["observation", "action"])
+
+
+def make_exploration_policy(algo: AlgoConfig, actor: TensorDictModule, action_spec: TensorSpec) -> TensorDictModule:
+    """What the collector runs: the actor plus Gaussian noise (TD3, DDPG) or the actor's own sampling (SAC)."""
+    if algo.name == "sac":
+        return actor
+    noise = AdditiveGaussianModule(
+        spec=action_spec, sigma_init=algo.exploration_sigma, sigma_end=algo.exploration_sigma, annealing_num_steps=1
+    )
+    return TensorDictSequential(actor, noise)
+
+
+def make_loss(algo: AlgoConfig, actor: TensorDictModule, critic: ValueOperator, action_spec: TensorSpec):
+    """(loss module, soft target updater). The loss keys are `loss_actor` and `loss_critic_keys(algo)`."""
+    loss: LossModule
+    if algo.name == "td3":
+        loss = TD3Loss(
+            actor,
+            critic,
+            action_spec=action_spec,
+            num_qvalue_nets=2,
+            policy_noise=algo.policy_noise,
+            noise_clip=algo.noise_clip,
+            loss_function=algo.loss_function,
+        )
+    elif algo.name == "ddpg":
+        loss = DDPGLoss(actor, critic, loss_function=algo.loss_function, delay_actor=True, delay_value=True)
+    else:
+        loss = SACLoss(actor, critic, num_qvalue_nets=2, loss_function=algo.loss_function, action_spec=action_spec)
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=algo.gamma)
+    return loss, SoftUpdate(loss, tau=algo.tau)
+
+
+def critic_loss_keys(algo: AlgoConfig) -> tuple[str, ...]:
+    """Loss entries minimized by the critic optimizer (SAC's temperature included)."""
+    return {"td3": ("loss_qvalue",), "ddpg": ("loss_value",), "sac": ("loss_qvalue", "loss_alpha")}[algo.name]
+
+
+def critic_parameters(algo: AlgoConfig, loss: LossModule) -> list[torch.nn.Parameter]:
+    params = (
+        list(loss.value_network_params.values(True, True))
+        if algo.name == "ddpg"
+        else list(loss.qvalue_network_params.values(True, True))
+    )
+    if algo.name == "sac":
+        params.append(loss.log_alpha)
+    return params
+
+
+def actor_parameters(loss: LossModule) -> list[torch.nn.Parameter]:
+    return list(loss.actor_network_params.values(True, True))

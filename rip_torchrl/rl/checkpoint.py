@@ -1,0 +1,40 @@
+"""Atomic checkpoint files: written to a temporary file in the same folder, fsynced, then renamed."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint file is missing or cannot be read."""
+
+
+def atomic_save(payload: Any, path: Path) -> None:
+    """`torch.save` that never leaves a truncated `path`: a reader sees the old file or the new one."""
+    path = Path(path)
+    temporary = path.with_name(f".{path.name}.tmp")
+    with open(temporary, "wb") as handle:
+        torch.save(payload, handle)
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(temporary, path)
+    directory = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(directory)
+    finally:
+        os.close(directory)
+
+
+def load(path: Path) -> dict[str, Any]:
+    """A checkpoint dict, with an error naming the file if it is missing or unreadable."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such checkpoint file")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as error:  # torch.load raises many types for a corrupt file
+        raise CheckpointError(f"{path}: cannot read checkpoint ({type(error).__name__}: {error})") from None

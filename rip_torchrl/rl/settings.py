@@ -1,0 +1,82 @@
+"""Typed views of the training config groups, checked before any training starts."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from omegaconf import DictConfig
+
+from rip_torchrl.config import build_dataclass
+from rip_torchrl.rl.agents import AlgoConfig
+
+
+@dataclass(frozen=True)
+class CollectorConfig:
+    num_envs: int
+    frames_per_batch: int
+    init_random_frames: int
+    updates_per_frame: float
+
+    def __post_init__(self) -> None:
+        if self.num_envs < 1 or self.frames_per_batch % self.num_envs:
+            raise ValueError(
+                f"frames_per_batch = {self.frames_per_batch} must be a positive multiple of num_envs = {self.num_envs}"
+            )
+
+
+@dataclass(frozen=True)
+class ReplayBufferConfig:
+    capacity: int
+    batch_size: int
+
+
+@dataclass(frozen=True)
+class OptimConfig:
+    actor_lr: float
+    critic_lr: float
+    grad_clip: float
+
+
+@dataclass(frozen=True)
+class LoggerConfig:
+    backend: str
+    log_every_frames: int
+
+    def __post_init__(self) -> None:
+        if self.backend not in ("csv", "tensorboard"):
+            raise ValueError(f"backend = {self.backend!r}: expected 'csv' or 'tensorboard'")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Stopping (Table II: max 1000 episodes, window 10, stop at 860), evaluation and checkpoints."""
+
+    max_episodes: int
+    window: int
+    stop_return: float
+    max_frames: int
+    eval_every_frames: int
+    eval_episodes: int
+    checkpoint_every_frames: int
+    threads: int
+
+
+@dataclass(frozen=True)
+class Settings:
+    algo: AlgoConfig
+    collector: CollectorConfig
+    replay_buffer: ReplayBufferConfig
+    optim: OptimConfig
+    logger: LoggerConfig
+    train: TrainConfig
+
+    @classmethod
+    def from_config(cls, cfg: DictConfig) -> Settings:
+        return cls(
+            algo=build_dataclass(AlgoConfig, cfg.algo, "algo"),
+            collector=build_dataclass(CollectorConfig, cfg.collector, "collector"),
+            replay_buffer=build_dataclass(ReplayBufferConfig, cfg.replay_buffer, "replay_buffer"),
+            optim=build_dataclass(OptimConfig, cfg.optim, "optim"),
+            logger=build_dataclass(LoggerConfig, cfg.logger, "logger"),
+            train=build_dataclass(TrainConfig, cfg.train, "train"),
+        )

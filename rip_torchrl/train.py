@@ -1,0 +1,303 @@
+"""`rip-train`: TD3 (or DDPG, SAC) swing-up and balance, configured by Hydra.
+
+One training step, top to bottom: the collector steps `collector.num_envs`
+envs with the exploration policy and hands over a batch; the batch goes into
+the replay buffer; for each collected frame one mini-batch is sampled and the
+critics take a gradient step; every `algo.policy_delay` steps the actor takes
+one and the target networks follow by a soft update. Finished episodes feed
+the window mean that the seed's stopping rule reads.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import hydra
+import torch
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import ExplorationType, RewardSum, TransformedEnv, set_exploration_type
+from torchrl.record.loggers import CSVLogger, Logger, TensorboardLogger
+from tqdm import tqdm
+
+from rip_torchrl.config import CONFIG_DIR
+from rip_torchrl.envs.factory import make_env
+from rip_torchrl.rl import checkpoint
+from rip_torchrl.rl.agents import (
+    actor_parameters,
+    critic_loss_keys,
+    critic_parameters,
+    make_actor,
+    make_critic,
+    make_exploration_policy,
+    make_loss,
+)
+from rip_torchrl.rl.settings import Settings
+from rip_torchrl.task.success import swing_up_success
+
+# What the losses read; everything else the env emits stays out of the buffer.
+TRANSITION_KEYS = (
+    "observation",
+    "action",
+    ("next", "observation"),
+    ("next", "reward"),
+    ("next", "done"),
+    ("next", "terminated"),
+)
+LAST_CHECKPOINT = "last.pt"
+BEST_CHECKPOINT = "best.pt"
+FINAL_ACTOR = "actor.pt"
+
+
+@dataclass
+class Progress:
+    """Counters that a resumed run continues from."""
+
+    frames: int = 0
+    episodes: int = 0
+    updates: int = 0
+    recent_returns: list[float] = field(default_factory=list)
+    best_eval_return: float = -math.inf
+    last_eval_success: float = float("nan")
+
+    def window_mean(self, window: int) -> float:
+        returns = self.recent_returns[-window:]
+        return sum(returns) / len(returns) if len(returns) == window else -math.inf
+
+
+def make_training_env(cfg: DictConfig, num_envs: int, seed: int) -> TransformedEnv:
+    """The training env with `episode_reward` (a running episode return) for the stopping rule."""
+    env = make_env(cfg, batch_size=(num_envs,), seed=seed)
+    env.append_transform(RewardSum())
+    return env
+
+
+def make_replay_buffer(settings: Settings) -> TensorDictReplayBuffer:
+    return TensorDictReplayBuffer(
+        storage=LazyTensorStorage(settings.replay_buffer.capacity), batch_size=settings.replay_buffer.batch_size
+    )
+
+
+def make_logger(settings: Settings, run_dir: Path) -> Logger:
+    if settings.logger.backend == "tensorboard":
+        return TensorboardLogger(exp_name="logs", log_dir=str(run_dir))
+    return CSVLogger(exp_name="logs", log_dir=str(run_dir))
+
+
+def evaluate(cfg: DictConfig, actor, episodes: int, seed: int) -> tuple[float, float]:
+    """(mean return, success rate) of the deterministic actor over `episodes` seeded resets."""
+    env = make_env(cfg, batch_size=(episodes,), seed=seed)
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        rollout = env.rollout(env.base_env.max_steps, actor, break_when_any_done=False)
+    # After a termination the rollout continues from a fresh reset; count rewards up to the first done.
+    done = rollout["next", "done"].squeeze(-1)
+    alive = torch.cumsum(done.int(), dim=-1) - done.int() == 0
+    returns = (rollout["next", "reward"].squeeze(-1) * alive).sum(-1)
+    terminated = (rollout["next", "terminated"].squeeze(-1) & alive).any(-1)
+    success = swing_up_success(rollout["next", "state"], env.base_env.plant.arm.limit) & ~terminated
+    return returns.mean().item(), success.float().mean().item()
+
+
+def run_directory(cfg: DictConfig) -> tuple[Path, DictConfig]:
+    """The run directory and its config: Hydra's output dir, or the one named by `resume`.
+
+    A resumed run takes the config it was started with; overrides given with
+    `resume=` (e.g. a larger `train.max_frames`) apply on top of it.
+    """
+    if not cfg.resume:
+        return Path(HydraConfig.get().runtime.output_dir), cfg
+    run_dir = Path(cfg.resume)
+    saved = run_dir / ".hydra" / "config.yaml"
+    if not saved.is_file():
+        raise FileNotFoundError(f"resume = {cfg.resume}: not a run directory ({saved} is missing)")
+    resumed = OmegaConf.load(saved)
+    overrides = [o for o in HydraConfig.get().overrides.task if not o.startswith(("resume=", "hydra."))]
+    resumed = OmegaConf.merge(resumed, OmegaConf.from_dotlist([o.lstrip("+") for o in overrides]))
+    resumed.resume = str(run_dir)
+    return run_dir, resumed
+
+
+def train(cfg: DictConfig) -> str:
+    """Train until the seed's criterion, max episodes or max frames; returns why it stopped."""
+    run_dir, cfg = run_directory(cfg)
+    settings = Settings.from_config(cfg)
+    # The networks are small: one intra-op thread is fastest, and more threads
+    # spin against each other on a loaded 2-core machine (40x slower updates).
+    torch.set_num_threads(settings.train.threads)
+    torch.manual_seed(cfg.seed)
+    env = make_training_env(cfg, settings.collector.num_envs, seed=cfg.seed)
+    action_spec = env.action_spec_unbatched
+    actor = make_actor(settings.algo, action_spec)
+    critic = make_critic(settings.algo)
+    loss, target_updater = make_loss(settings.algo, actor, critic, action_spec)
+    actor_optimizer = torch.optim.Adam(actor_parameters(loss), lr=settings.optim.actor_lr)
+    critic_optimizer = torch.optim.Adam(critic_parameters(settings.algo, loss), lr=settings.optim.critic_lr)
+    buffer = make_replay_buffer(settings)
+    progress = Progress()
+
+    last = run_dir / LAST_CHECKPOINT
+    if cfg.resume and last.is_file():
+        state = checkpoint.load(last)
+        loss.load_state_dict(state["loss"])
+        actor_optimizer.load_state_dict(state["actor_optimizer"])
+        critic_optimizer.load_state_dict(state["critic_optimizer"])
+        buffer.load_state_dict(state["replay_buffer"])
+        progress = Progress(**state["progress"])
+        torch.set_rng_state(state["torch_rng"])
+        env.base_env.set_seed(int(state["env_seed"]))
+
+    def save_last() -> None:
+        checkpoint.atomic_save(
+            {
+                "loss": loss.state_dict(),
+                "actor_optimizer": actor_optimizer.state_dict(),
+                "critic_optimizer": critic_optimizer.state_dict(),
+                "replay_buffer": buffer.state_dict(),
+                "progress": vars(progress),
+                "torch_rng": torch.get_rng_state(),
+                # A resumed run reseeds the env from the counters: new episodes, no repeats.
+                "env_seed": cfg.seed + 1 + progress.frames,
+                "config": OmegaConf.to_container(cfg, resolve=True),
+            },
+            last,
+        )
+
+    def save_actor(path: Path) -> None:
+        checkpoint.atomic_save(
+            {"actor": actor.state_dict(), "algo": vars(settings.algo), "frames": progress.frames}, path
+        )
+
+    interrupted = False
+
+    def on_sigint(signum, frame) -> None:
+        nonlocal interrupted
+        interrupted = True
+
+    previous_handler = signal.signal(signal.SIGINT, on_sigint)
+    exploration_policy = make_exploration_policy(settings.algo, actor, action_spec)
+    collector = Collector(
+        env,
+        exploration_policy,
+        frames_per_batch=settings.collector.frames_per_batch,
+        total_frames=-1,
+        init_random_frames=max(0, settings.collector.init_random_frames - progress.frames),
+    )
+    logger = make_logger(settings, run_dir)
+    window: deque[float] = deque(maxlen=settings.train.window)
+    window.extend(progress.recent_returns)
+    bar = tqdm(
+        total=settings.train.max_frames, initial=progress.frames, unit="frames", file=sys.stdout, mininterval=2.0
+    )
+    started, frames_at_start = time.perf_counter(), progress.frames
+    next_eval = progress.frames + settings.train.eval_every_frames
+    next_checkpoint = progress.frames + settings.train.checkpoint_every_frames
+    next_log = progress.frames + settings.logger.log_every_frames
+    losses: dict[str, float] = {}
+    reason = ""
+    critic_keys = critic_loss_keys(settings.algo)
+    for batch in collector:
+        batch = batch.reshape(-1)
+        progress.frames += batch.numel()
+        buffer.extend(batch.select(*TRANSITION_KEYS))
+        finished = batch["next", "done"].squeeze(-1)
+        new_returns = batch["next", "episode_reward"][finished].flatten().tolist()
+        progress.episodes += len(new_returns)
+        window.extend(new_returns)
+        progress.recent_returns = list(window)
+
+        if progress.frames >= settings.collector.init_random_frames:
+            for _ in range(round(batch.numel() * settings.collector.updates_per_frame)):
+                losses = update(loss, buffer.sample(), critic_keys, actor_optimizer, critic_optimizer,
+                                target_updater, settings, progress)  # fmt: skip
+
+        window_mean = progress.window_mean(settings.train.window)
+        if progress.frames >= next_eval:
+            next_eval += settings.train.eval_every_frames
+            eval_return, progress.last_eval_success = evaluate(
+                cfg, actor, settings.train.eval_episodes, seed=cfg.seed + 10_000
+            )
+            logger.log_scalar("eval/return", eval_return, step=progress.frames)
+            logger.log_scalar("eval/success_rate", progress.last_eval_success, step=progress.frames)
+            if eval_return > progress.best_eval_return:
+                progress.best_eval_return = eval_return
+                save_actor(run_dir / BEST_CHECKPOINT)
+        steps_per_second = (progress.frames - frames_at_start) / (time.perf_counter() - started)
+        if progress.frames >= next_log:
+            next_log += settings.logger.log_every_frames
+            for name, value in losses.items():
+                logger.log_scalar(f"train/{name}", value, step=progress.frames)
+            if new_returns:
+                logger.log_scalar("train/episode_return", sum(new_returns) / len(new_returns), step=progress.frames)
+            logger.log_scalar("train/window_mean_return", max(window_mean, -1e9), step=progress.frames)
+            logger.log_scalar("train/episodes", progress.episodes, step=progress.frames)
+            logger.log_scalar("train/fps", steps_per_second, step=progress.frames)
+        bar.update(batch.numel())
+        bar.set_postfix(
+            episodes=progress.episodes,
+            window_return=f"{window_mean:.1f}",
+            eval_success=f"{progress.last_eval_success:.2f}",
+            steps_s=f"{steps_per_second:.0f}",
+        )
+
+        if window_mean >= settings.train.stop_return:
+            reason = f"window mean return {window_mean:.1f} >= {settings.train.stop_return} (the seed's criterion)"
+        elif progress.episodes >= settings.train.max_episodes:
+            reason = f"reached max_episodes = {settings.train.max_episodes}"
+        elif progress.frames >= settings.train.max_frames:
+            reason = f"reached max_frames = {settings.train.max_frames}"
+        elif interrupted:
+            reason = "interrupted (SIGINT); resume with resume=" + str(run_dir)
+        if reason or progress.frames >= next_checkpoint:
+            next_checkpoint += settings.train.checkpoint_every_frames
+            save_last()
+        if reason:
+            break
+    collector.shutdown()
+    bar.close()
+    signal.signal(signal.SIGINT, previous_handler)
+    save_actor(run_dir / FINAL_ACTOR)
+    print(f"stopped: {reason} after {progress.frames} frames, {progress.episodes} episodes; run dir {run_dir}")
+    return reason
+
+
+def update(loss, sample: TensorDictBase, critic_keys, actor_optimizer, critic_optimizer, target_updater,
+           settings: Settings, progress: Progress) -> dict[str, float]:  # fmt: skip
+    """One critic step, and every `policy_delay` updates one actor step and a soft target update."""
+    loss_values = loss(sample)
+    progress.updates += 1
+    update_actor = progress.updates % settings.algo.policy_delay == 0
+    # TorchRL's losses detach the critic inside the actor loss and the actor
+    # inside the critic target, so one backward pass gives each network its own
+    # gradient; stepping before the second backward would invalidate the graph.
+    total = sum(loss_values[key] for key in critic_keys)
+    if update_actor:
+        total = total + loss_values["loss_actor"]
+    critic_optimizer.zero_grad(set_to_none=True)
+    actor_optimizer.zero_grad(set_to_none=True)
+    total.backward()
+    for optimizer, step in ((critic_optimizer, True), (actor_optimizer, update_actor)):
+        if step:
+            params = [p for group in optimizer.param_groups for p in group["params"]]
+            torch.nn.utils.clip_grad_norm_(params, settings.optim.grad_clip)
+            optimizer.step()
+    if update_actor:
+        target_updater.step()
+    return {key: loss_values[key].item() for key in ("loss_actor", *critic_keys)}
+
+
+@hydra.main(config_path=str(CONFIG_DIR), config_name="config", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    train(cfg)
+
+
+if __name__ == "__main__":
+    main()

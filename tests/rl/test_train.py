@@ -1,0 +1,143 @@
+"""`rip-train` through its real CLI: smoke runs, config errors, checkpoints, kill-and-resume, SIGINT, determinism."""
+
+import csv
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from rip_torchrl.config import build_dataclass, compose_config
+from rip_torchrl.rl import checkpoint
+from rip_torchrl.rl.agents import AlgoConfig, make_actor, make_critic, make_loss
+from rip_torchrl.train import make_training_env
+
+TINY = [
+    "collector.num_envs=4",
+    "collector.frames_per_batch=32",
+    "collector.init_random_frames=128",
+    "replay_buffer.capacity=10000",
+    "train.eval_every_frames=256",
+    "train.eval_episodes=2",
+    "train.checkpoint_every_frames=128",
+    "logger.log_every_frames=64",
+]
+
+
+def _command(run_dir: Path, *overrides: str) -> list[str]:
+    return [sys.executable, "-m", "rip_torchrl.train", *TINY, f"hydra.run.dir={run_dir}", *overrides]
+
+
+def _run(run_dir: Path, *overrides: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run(_command(run_dir, *overrides), capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.mark.parametrize("algo", ["td3", "ddpg", "sac"])
+def test_smoke_training_through_the_cli(tmp_path, algo):
+    result = _run(tmp_path, f"algo={algo}", "train.max_frames=384")
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "stopped: reached max_frames = 384" in result.stdout
+    for name in ("last.pt", "best.pt", "actor.pt", ".hydra/config.yaml"):
+        assert (tmp_path / name).is_file(), name
+    losses = list((tmp_path / "logs" / "scalars" / "train").glob("loss_*.csv"))
+    assert losses, "no loss logged"
+    values = [float(row[1]) for path in losses for row in csv.reader(path.open())]
+    assert all(torch.isfinite(torch.tensor(values)))
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [("optim.actor_lrr=1e-3", "actor_lrr"), ("optim.actor_lr=fast", "optim.actor_lr = 'fast': expected float")],
+)
+def test_config_mistake_fails_before_training(tmp_path, override, message):
+    result = _run(tmp_path, override, timeout=120)
+    assert result.returncode != 0
+    assert message in result.stdout + result.stderr
+    assert not (tmp_path / "last.pt").exists()
+
+
+def _wait_for_checkpoint(process: subprocess.Popen, path: Path, timeout: float = 240) -> None:
+    deadline = time.monotonic() + timeout
+    while not path.exists():
+        assert process.poll() is None, process.communicate()[1][-3000:]
+        assert time.monotonic() < deadline, "no checkpoint written"
+        time.sleep(0.2)
+
+
+def test_killed_run_resumes_with_its_counters(tmp_path):
+    process = subprocess.Popen(_command(tmp_path, "train.max_frames=100000"), stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)  # fmt: skip
+    _wait_for_checkpoint(process, tmp_path / "last.pt")
+    time.sleep(1.0)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    saved = checkpoint.load(tmp_path / "last.pt")
+    frames, updates = saved["progress"]["frames"], saved["progress"]["updates"]
+    assert frames >= 128
+    target = frames + 256
+    result = _run(tmp_path, f"resume={tmp_path}", f"train.max_frames={target}")
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert f"stopped: reached max_frames = {target}" in result.stdout
+    resumed = checkpoint.load(tmp_path / "last.pt")["progress"]
+    assert resumed["frames"] == target
+    assert resumed["updates"] == updates + 256
+
+
+def test_sigint_writes_a_checkpoint_and_exits_cleanly(tmp_path):
+    process = subprocess.Popen(_command(tmp_path, "train.max_frames=100000", "train.checkpoint_every_frames=100000"),
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    _wait_for_checkpoint(process, tmp_path / "logs" / "scalars" / "train" / "fps.csv")
+    process.send_signal(signal.SIGINT)
+    stdout, stderr = process.communicate(timeout=120)
+    assert process.returncode == 0, stderr[-3000:]
+    assert "interrupted (SIGINT)" in stdout
+    assert checkpoint.load(tmp_path / "last.pt")["progress"]["frames"] > 0
+
+
+def test_saved_actor_reproduces_the_trained_actions(tmp_path):
+    assert _run(tmp_path, "train.max_frames=384").returncode == 0
+    cfg = compose_config()
+    algo = build_dataclass(AlgoConfig, cfg.algo, "algo")
+    env = make_training_env(cfg, 4, seed=0)
+    spec = env.action_spec_unbatched
+    fresh = make_actor(algo, spec)
+    fresh.load_state_dict(checkpoint.load(tmp_path / "actor.pt")["actor"])
+    trained_loss, _ = make_loss(algo, make_actor(algo, spec), make_critic(algo), spec)
+    trained_loss.load_state_dict(checkpoint.load(tmp_path / "last.pt")["loss"])
+    observations = env.rollout(50, break_when_any_done=False)["observation"].reshape(-1, 7)
+    untrained = make_actor(algo, spec)
+    with torch.no_grad():
+        td = TensorDict({"observation": observations}, batch_size=[observations.shape[0]])
+        with trained_loss.actor_network_params.to_module(trained_loss.actor_network):
+            expected = trained_loss.actor_network(td.clone())["action"]
+        torch.testing.assert_close(fresh(td.clone())["action"], expected, rtol=0, atol=0)
+        assert not torch.allclose(untrained(td.clone())["action"], expected)
+
+
+def test_same_seed_same_frames_and_losses(tmp_path):
+    runs = [tmp_path / "a", tmp_path / "b"]
+    for run in runs:
+        assert _run(run, "train.max_frames=1024", "seed=5").returncode == 0
+    for name in ("loss_qvalue.csv", "loss_actor.csv"):
+        first, second = ((run / "logs" / "scalars" / "train" / name).read_text() for run in runs)
+        assert first == second and first
+    frames = [checkpoint.load(run / "last.pt")["replay_buffer"] for run in runs]
+    assert torch.equal(
+        frames[0]["_storage"]["_storage"]["observation"][:1024], frames[1]["_storage"]["_storage"]["observation"][:1024]
+    )
+
+
+def test_multirun_sweeps_seeds_through_the_joblib_launcher(tmp_path):
+    result = subprocess.run(
+        [sys.executable, "-m", "rip_torchrl.train", "-m", "seed=0,1", *TINY, "train.max_frames=128",
+         f"hydra.sweep.dir={tmp_path}"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "Joblib" in result.stdout + result.stderr
+    for job in ("0", "1"):
+        assert (tmp_path / job / "actor.pt").is_file()
