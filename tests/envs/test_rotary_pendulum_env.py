@@ -178,3 +178,11 @@ def test_domain_randomization_gives_each_env_its_own_plant():
 def test_unknown_env_key_is_a_clear_error():
     with pytest.raises(ValueError, match=r"env\.sensors: unknown key\(s\) count"):
         _env(["+env.sensors.count=3"])
+
+
+def test_compiled_step_matches_the_eager_step():
+    eager = _random_rollout(_env(batch_size=(4,), seed=3), 200, seed=1)
+    compiled = _random_rollout(_env(["env.compile_dynamics=true"], (4,), seed=3), 200, seed=1)
+    gap = (compiled - eager).abs().max().item()
+    print(f"compiled vs eager env: max state gap {gap:.1e} over 200 steps")
+    torch.testing.assert_close(compiled, eager, rtol=1e-4, atol=1e-4)
