@@ -49,6 +49,12 @@ def test_smoke_training_through_the_cli(tmp_path, algo):
     assert all(torch.isfinite(torch.tensor(values)))
 
 
+def test_tensorboard_logger_writes_event_files(tmp_path):
+    result = _run(tmp_path, "logger=tensorboard", "train.max_frames=256")
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert list((tmp_path / "logs").rglob("events.out.tfevents.*"))
+
+
 @pytest.mark.parametrize(
     ("override", "message"),
     [("optim.actor_lrr=1e-3", "actor_lrr"), ("optim.actor_lr=fast", "optim.actor_lr = 'fast': expected float")],

@@ -1,0 +1,2 @@
+backend: tensorboard
+log_every_frames: 5000
