@@ -2,14 +2,14 @@
 # return >= 860 over a window of 10 episodes) means reliable swing-up and
 # balance (docs/reward.md has the arithmetic and the measured returns):
 # - upright, centred and still earns the baseline, 1 per step (max return 1000);
-# - hanging costs 0.05 pi^2 = 0.49 per step: an episode that never swings up
-#   scores about 510, so one failure in ten pulls a window of otherwise good
-#   episodes (~900) down to ~860;
-# - a swing-up of 1.5-2.2 s costs 90-140 in all.
+# - hanging costs 0.03 pi^2 = 0.30 per step: an episode that never swings up
+#   scores at most ~720;
+# - the classical baseline's 2.1 s swing-up (the paper's TD3: 2.24 s) scores a
+#   median 892, so a window of ten reaches 860 when at most one episode fails.
 # Every per-step reward stays positive while the arm is inside its travel, so
 # ending an episode early at the arm limit is never a way out of costs.
-arm_angle: 0.2             # alpha1 (1/rad^2): keeps the arm centred while balancing
-pendulum_angle: 0.05       # alpha2 (1/rad^2), phi wrapped to [-pi, pi)
+arm_angle: 0.1             # alpha1 (1/rad^2): keeps the arm centred while balancing
+pendulum_angle: 0.03       # alpha2 (1/rad^2), phi wrapped to [-pi, pi)
 arm_velocity: 0.001        # alpha3 (s^2/rad^2)
 pendulum_velocity: 0.001   # alpha4 (s^2/rad^2)
 action: 0.01               # alpha5

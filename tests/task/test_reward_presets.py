@@ -6,8 +6,10 @@ import pytest
 import torch
 
 from rip_torchrl.config import build_dataclass, compose_config
+from rip_torchrl.control.baseline import EnergySwingUpLQR
 from rip_torchrl.envs.factory import make_base_env
 from rip_torchrl.task.reward import RewardWeights
+from rip_torchrl.task.success import swing_up_success
 
 STOP_RETURN = 860.0
 EPISODE_STEPS = 1000
@@ -51,7 +53,19 @@ def test_default_weights_score_failures_far_below_the_stopping_return(policy):
     alive = torch.cumsum(done.int(), dim=-1) - done.int() == 0
     returns = (rollout["next", "reward"].squeeze(-1) * alive).sum(-1)
     print(f"default reward, {policy} policy: median return {returns.median():.0f}, max {returns.max():.0f}")
-    assert returns.max() < STOP_RETURN - 200
+    assert returns.max() < STOP_RETURN - 100
+
+
+def test_default_weights_pay_a_paper_level_swing_up_above_the_stopping_return():
+    # The classical baseline swings up in ~2.1 s on seed_rip, the paper's TD3 in 2.24 s.
+    env = make_base_env(compose_config(["env.dtype=float64"]), batch_size=(32,), seed=1)
+    controller = EnergySwingUpLQR(env.plant, env.period, env.simulator)
+    rollout = env.rollout(EPISODE_STEPS, policy=lambda td: td.set("action", controller(td["state"])))
+    success = swing_up_success(rollout["next", "state"])
+    returns = rollout["next", "reward"].sum((-2, -1))
+    print(f"default reward, baseline: success {success.float().mean():.2f}, median return {returns.median():.0f}")
+    assert success.float().mean() >= 0.9
+    assert returns[success].median() > STOP_RETURN
 
 
 def test_default_per_step_reward_is_positive_inside_the_arm_travel():
