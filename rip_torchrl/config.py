@@ -53,9 +53,9 @@ def build_dataclass(cls: type, node: Any, group: str) -> Any:
 
 def _check_type(value: Any, hint: Any, dotted_key: str) -> None:
     """Reject a value whose kind does not match a simple annotation (int, float, bool, str)."""
-    if hint is float and not isinstance(value, bool) and isinstance(value, (int, float)):
+    if hint not in (int, float, bool, str):
         return
-    if hint in (int, bool, str) and type(value) is not hint:
+    # An int is a valid float (YAML writes 1e-3 as a float but 0 as an int); a bool is never a number.
+    accepted = (int, float) if hint is float else (hint,)
+    if type(value) not in accepted:
         raise ConfigError(f"{dotted_key} = {value!r}: expected {hint.__name__}, got {type(value).__name__}")
-    if hint is float:
-        raise ConfigError(f"{dotted_key} = {value!r}: expected float, got {type(value).__name__}")

@@ -14,7 +14,6 @@ import math
 import signal
 import sys
 import time
-from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -192,8 +191,6 @@ def train(cfg: DictConfig) -> str:
         init_random_frames=max(0, settings.collector.init_random_frames - progress.frames),
     )
     logger = make_logger(settings, run_dir)
-    window: deque[float] = deque(maxlen=settings.train.window)
-    window.extend(progress.recent_returns)
     bar = tqdm(
         total=settings.train.max_frames, initial=progress.frames, unit="frames", file=sys.stdout, mininterval=2.0
     )
@@ -211,8 +208,7 @@ def train(cfg: DictConfig) -> str:
         finished = batch["next", "done"].squeeze(-1)
         new_returns = batch["next", "episode_reward"][finished].flatten().tolist()
         progress.episodes += len(new_returns)
-        window.extend(new_returns)
-        progress.recent_returns = list(window)
+        progress.recent_returns = (progress.recent_returns + new_returns)[-settings.train.window :]
 
         if progress.frames >= settings.collector.init_random_frames:
             for _ in range(round(batch.numel() * settings.collector.updates_per_frame)):
