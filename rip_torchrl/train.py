@@ -92,9 +92,9 @@ def make_logger(settings: Settings, run_dir: Path) -> Logger:
     return CSVLogger(exp_name="logs", log_dir=str(run_dir))
 
 
-def evaluate(cfg: DictConfig, actor, episodes: int, seed: int) -> tuple[float, float]:
-    """(mean return, success rate) of the deterministic actor over `episodes` seeded resets."""
-    env = make_env(cfg, batch_size=(episodes,), seed=seed)
+def evaluate(env: TransformedEnv, actor, seed: int) -> tuple[float, float]:
+    """(mean return, success rate) of the deterministic actor, one episode per env row, from seeded resets."""
+    env.set_seed(seed)
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         rollout = env.rollout(env.base_env.max_steps, actor, break_when_any_done=False)
     # After a termination the rollout continues from a fresh reset; count rewards up to the first done.
@@ -191,6 +191,7 @@ def train(cfg: DictConfig) -> str:
         init_random_frames=max(0, settings.collector.init_random_frames - progress.frames),
     )
     logger = make_logger(settings, run_dir)
+    eval_env = make_env(cfg, batch_size=(settings.train.eval_episodes,))
     bar = tqdm(
         total=settings.train.max_frames, initial=progress.frames, unit="frames", file=sys.stdout, mininterval=2.0
     )
@@ -218,9 +219,7 @@ def train(cfg: DictConfig) -> str:
         window_mean = progress.window_mean(settings.train.window)
         if progress.frames >= next_eval:
             next_eval += settings.train.eval_every_frames
-            eval_return, progress.last_eval_success = evaluate(
-                cfg, actor, settings.train.eval_episodes, seed=cfg.seed + 10_000
-            )
+            eval_return, progress.last_eval_success = evaluate(eval_env, actor, seed=cfg.seed + 10_000)
             logger.log_scalar("eval/return", eval_return, step=progress.frames)
             logger.log_scalar("eval/success_rate", progress.last_eval_success, step=progress.frames)
             if eval_return > progress.best_eval_return:
