@@ -1,0 +1,32 @@
+# rip-eval: a policy on a plant over N seeded episodes: Table III metrics, plots, robustness.
+#   rip-eval policy=baseline plant=qube_servo2
+#   rip-eval policy=checkpoint path=outputs/2026-12-13/10-00-00     # best.pt, else actor.pt, else last.pt
+#   rip-eval policy=onnx path=export/reference/actor.onnx
+#   rip-eval sweep=robustness                                       # conf/sweep/robustness.yaml
+#   rip-eval env=sim2real episodes=200
+# Outputs (metrics.json, PNGs, GIF, robustness CSV) go to the Hydra run dir.
+defaults:
+  - plant: seed_rip
+  - reward: default
+  - env: default
+  - sweep: null
+  - _self_
+
+policy: baseline           # checkpoint | onnx | int8 | c | baseline
+path: null                 # the policy's file or rip-train run dir (all kinds but baseline)
+episodes: 100              # seeded episodes, all in one batched env
+seed: 0                    # seeds the env's resets (and noise, randomization): same seed, same episodes
+threads: 1                 # torch intra-op threads
+arm_travel: 1.0471975512   # rad: Table III success keeps the arm inside +-pi/3
+plots:
+  trajectories: true       # trajectories.png: pendulum angle, arm angle, voltage over time
+  max_episodes: 20         # thin lines drawn in trajectories.png
+  animation: true          # swing_up.gif of the median episode
+  training_run: null       # a rip-train run dir for training_curve.png (default: the checkpoint's run, if it logged returns)
+
+hydra:
+  run:
+    dir: outputs/eval/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  sweep:
+    dir: multirun/eval/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}

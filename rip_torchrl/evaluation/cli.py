@@ -1,0 +1,139 @@
+"""`rip-eval`: evaluate a policy over N seeded episodes (Table III, plots) or sweep its robustness.
+
+    rip-eval policy=baseline plant=qube_servo2
+    rip-eval policy=checkpoint path=<rip-train run dir | .pt>
+    rip-eval policy=onnx path=actor.onnx episodes=20
+    rip-eval sweep=robustness
+
+Writes to the Hydra run dir: `metrics.json`, `trajectories.png`, `swing_up.gif`,
+`training_curve.png` (checkpoint runs that logged returns), or for a sweep
+`robustness.csv` and `robustness.png`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import hydra
+import torch
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+from rip_torchrl.config import CONFIG_DIR, ConfigError, build_dataclass
+from rip_torchrl.envs.factory import make_env
+from rip_torchrl.evaluation import plots, robustness
+from rip_torchrl.evaluation.files import write_json
+from rip_torchrl.evaluation.metrics import aggregate
+from rip_torchrl.evaluation.policies import PolicyError, load_policy
+from rip_torchrl.evaluation.report import format_table, metrics_payload
+from rip_torchrl.evaluation.rollout import Trajectories, run_episodes
+from rip_torchrl.plant.params import PlantConfigError
+
+
+@dataclass(frozen=True)
+class PlotConfig:
+    trajectories: bool = True
+    max_episodes: int = 20
+    animation: bool = True
+    training_run: str | None = None
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """The top-level keys of `conf/eval.yaml`."""
+
+    policy: str
+    path: str | None
+    episodes: int
+    seed: int
+    threads: int
+    arm_travel: float
+    plots: PlotConfig = field(default_factory=PlotConfig)
+
+    def __post_init__(self) -> None:
+        if self.episodes < 1:
+            raise ValueError(f"episodes = {self.episodes}: must be >= 1")
+
+    @classmethod
+    def from_config(cls, cfg: DictConfig) -> EvalConfig:
+        top = {key: cfg[key] for key in ("policy", "path", "episodes", "seed", "threads", "arm_travel")}
+        return cls(
+            **vars(build_dataclass(cls, top, "eval")) | {"plots": build_dataclass(PlotConfig, cfg.plots, "plots")}
+        )
+
+
+def median_episode(swing_up_time: torch.Tensor) -> int:
+    """The episode whose swing-up time is the median of those that swung up (0 if none did)."""
+    defined = torch.nonzero(~torch.isnan(swing_up_time)).flatten()
+    if not defined.numel():
+        return 0
+    order = defined[torch.argsort(swing_up_time[defined])]
+    return int(order[(order.numel() - 1) // 2])
+
+
+def evaluate(cfg: DictConfig, out_dir: Path) -> dict:
+    """The Table III evaluation (or the robustness sweep if `cfg.sweep` is set); returns the aggregates."""
+    settings = EvalConfig.from_config(cfg)
+    torch.set_num_threads(settings.threads)
+    sweep = build_dataclass(robustness.SweepConfig, cfg.sweep, "sweep") if cfg.get("sweep") else None
+    episodes = sweep.episodes if sweep else settings.episodes
+    env = make_env(cfg, batch_size=[episodes], seed=settings.seed)
+    policy = load_policy(settings.policy, settings.path, env)
+    plant = env.base_env.plant
+    title = f"rip-eval: {policy.name} on {plant.name}, {episodes} episodes, seed {settings.seed}"
+    if sweep:
+        rows = robustness.run_sweep(sweep, cfg, policy, settings.seed, settings.arm_travel)
+        robustness.write_csv(rows, out_dir / "robustness.csv")
+        robustness.plot_heatmap(rows, out_dir / "robustness.png", title)
+        print(f"wrote {out_dir / 'robustness.csv'} and {out_dir / 'robustness.png'}")
+        return {"rows": rows}
+
+    trajectories = run_episodes(env, policy, settings.seed)
+    per_episode = trajectories.metrics(settings.arm_travel)
+    summary = aggregate(per_episode)
+    print(format_table(summary, title))
+    header = {
+        "policy": settings.policy,
+        "policy_name": policy.name,
+        "path": settings.path,
+        "plant": plant.name,
+        "episodes": episodes,
+        "seed": settings.seed,
+        "period": trajectories.period,
+        "arm_travel": settings.arm_travel,
+        "config": OmegaConf.to_container(cfg, resolve=True),
+    }
+    write_json(out_dir / "metrics.json", metrics_payload(per_episode, trajectories.states[:, 0], header))
+    print(f"wrote {out_dir / 'metrics.json'}")
+    _plot(settings, trajectories, per_episode["swing_up_time"], plant, out_dir)
+    return summary
+
+
+def _plot(settings: EvalConfig, trajectories: Trajectories, swing_up_time: torch.Tensor, plant, out_dir: Path) -> None:
+    highlight = median_episode(swing_up_time)
+    if settings.plots.trajectories:
+        plots.plot_trajectories(trajectories, out_dir / "trajectories.png", highlight, settings.plots.max_episodes)
+    if settings.plots.animation:
+        plots.animate_swing_up(trajectories.states[highlight], trajectories.period, plant.arm.length,
+                               plant.pendulum.length, out_dir / "swing_up.gif")  # fmt: skip
+    training_run = settings.plots.training_run
+    if training_run is None and settings.policy == "checkpoint":
+        run = Path(settings.path)
+        run = run if run.is_dir() else run.parent
+        training_run = str(run) if (run / plots.TRAIN_SCALARS / "episode_return.csv").is_file() else None
+    if training_run is not None:
+        plots.plot_training_curve(Path(training_run), out_dir / "training_curve.png")
+    print(f"wrote plots to {out_dir}")
+
+
+@hydra.main(config_path=str(CONFIG_DIR), config_name="eval", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    try:
+        evaluate(cfg, Path(HydraConfig.get().runtime.output_dir))
+    except (PolicyError, ConfigError, PlantConfigError, plots.PlotError) as error:
+        raise SystemExit(f"rip-eval: error: {error}") from None
+
+
+if __name__ == "__main__":
+    main()

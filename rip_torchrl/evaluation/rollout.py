@@ -1,0 +1,69 @@
+"""Seeded batched episodes: one TorchRL rollout of N episodes, recorded as time-major trajectories."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+from torch import Tensor
+from torchrl.envs import TransformedEnv
+
+from rip_torchrl.evaluation.metrics import ARM_TRAVEL, episode_metrics, valid_from_done
+from rip_torchrl.evaluation.policies import Policy
+
+
+@dataclass(frozen=True)
+class Trajectories:
+    """N episodes of T steps at period Ts (s).
+
+    states [N, T+1, 5]: true plant state [theta, phi, dtheta, dphi, current] at t = k Ts, k = 0..T;
+    observations [N, T, 7]: what the policy read at step k (eq. 16, from the sensors);
+    actions [N, T]: its normalized action; voltages [N, T]: the voltage applied during step k (V);
+    valid [N, T+1]: the states that belong to the episode;
+    terminated [N]: the episode ended early because the arm left its hardware travel.
+    """
+
+    period: float
+    states: Tensor
+    observations: Tensor
+    actions: Tensor
+    voltages: Tensor
+    valid: Tensor
+    terminated: Tensor
+
+    @property
+    def time(self) -> Tensor:
+        """t = k Ts (s) of each state, [T+1]."""
+        return torch.arange(self.states.shape[-2], dtype=torch.float64) * self.period
+
+    def metrics(self, arm_travel: float = ARM_TRAVEL) -> dict[str, Tensor]:
+        """`metrics.episode_metrics` of these episodes, one value per episode."""
+        return episode_metrics(
+            self.states, self.voltages, self.period, self.valid, self.terminated, arm_travel=arm_travel
+        )
+
+
+def run_episodes(env: TransformedEnv, policy: Policy, seed: int) -> Trajectories:
+    """One episode per env row from the resets drawn with `seed`, `policy` acting each step."""
+
+    def act(tensordict: TensorDictBase) -> TensorDictBase:
+        tensordict["action"] = policy(tensordict).to(env.action_spec.dtype)
+        return tensordict
+
+    env.set_seed(seed)
+    base = env.base_env
+    with torch.no_grad():
+        rollout = env.rollout(base.max_steps, act, break_when_any_done=False)
+    states = torch.cat((rollout["state"][:, :1], rollout["next", "state"]), dim=1)
+    valid = valid_from_done(rollout["next", "done"].squeeze(-1))
+    terminated = (rollout["next", "terminated"].squeeze(-1) & valid[:, :-1]).any(-1)
+    return Trajectories(
+        period=base.period,
+        states=states,
+        observations=rollout["observation"],
+        actions=rollout["action"].squeeze(-1),
+        voltages=rollout["next", "voltage"].squeeze(-1),
+        valid=valid,
+        terminated=terminated,
+    )
