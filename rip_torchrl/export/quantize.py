@@ -1,0 +1,367 @@
+"""Int8 post-training quantization of the actor MLP, in the integer scheme of CMSIS-NN and TFLite Micro.
+
+The scheme, layer by layer (`docs/export.md` has the derivation):
+
+- Input: each observation feature j is quantized symmetrically on its own scale,
+  ``q_j = clamp(round_half_away(x_j * input_inv_scale_j), -127, 127)``, with the scale calibrated
+  from the largest |x_j| seen in closed-loop rollouts. The per-feature scales are folded into the first
+  layer's weights, so that layer sees integer inputs of unit scale (velocities of tens of rad/s and
+  sines of magnitude 1 share no common scale without losing the sines).
+- Weights: symmetric int8 per output channel (zero point 0, range +-127); biases int32 on the
+  accumulator's scale ``input_scale * weight_scale[o]``.
+- Hidden activations: int8 with zero point -128 and scale ``max(relu output) / 255`` (ReLU outputs
+  are non-negative, so all 256 codes are used). The zero point's contribution ``-zp * sum_j w[o, j]``
+  is folded into the bias, as CMSIS-NN's kernel sums do.
+- Requantization: the real ratio ``input_scale * weight_scale[o] / output_scale`` as an int32
+  multiplier in [2^30, 2^31) and a power-of-two shift; ``(acc * multiplier) >> (31 - shift)`` in
+  64 bits with one rounding (half up), CMSIS-NN's ``arm_nn_requantize`` with
+  ``CMSIS_NN_USE_SINGLE_ROUNDING``; ReLU is the clamp at the zero point.
+- Output: the last accumulator is requantized to Q3.12 (``z * 4096``, clamped to +-32767, i.e.
+  |z| < 8 where tanh is within 2.3e-7 of +-1) and tanh is a 129-entry Q15 table over [0, 8] with
+  linear interpolation (CMSIS-NN's q15 tanh works the same way). The action is ``q15 / 32767``.
+
+`QuantizedMLP.act` is the bit-exact reference of `rip_policy_q8.c`: every step is integer arithmetic
+or a single correctly rounded float32 operation, which numpy and C99 compute identically.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import onnx
+from onnx import TensorProto, helper, numpy_helper
+
+from rip_torchrl.export.files import atomic_write_text
+from rip_torchrl.export.source import DenseLayer
+
+FORMAT = "rip_torchrl.int8_mlp/1"
+INT8_MAX = 127
+HIDDEN_ZERO_POINT = -128  # ReLU outputs: real 0 is the lowest code
+OUTPUT_FRACTION_BITS = 12  # Q3.12 pre-activation of the output layer
+OUTPUT_CODE_MAX = 32767
+TANH_STEP_BITS = 8  # table step 2^8 Q12 codes = 1/16
+TANH_TABLE_SIZE = (OUTPUT_CODE_MAX >> TANH_STEP_BITS) + 2  # 129 points over [0, 8]
+ACTION_CODE_MAX = 32767  # Q15 action
+
+
+class QuantizationError(ValueError):
+    """A layer cannot be represented in the integer scheme, or a quantized-model file is malformed."""
+
+
+@dataclass(frozen=True)
+class QuantizedLayer:
+    """One int8 layer. `output_scale`/`output_zero_point` are None for the last layer (Q3.12 output)."""
+
+    weight: np.ndarray  # int8 [out, in]
+    weight_scale: np.ndarray  # float64 [out]
+    bias: np.ndarray  # int32 [out], on the scale input_scale * weight_scale, zero point not folded in
+    input_scale: float
+    input_zero_point: int
+    output_scale: float | None
+    output_zero_point: int | None
+    multiplier: np.ndarray  # int32 [out], in [2^30, 2^31)
+    shift: np.ndarray  # int32 [out]: real ratio = multiplier * 2^(shift - 31)
+
+    @property
+    def folded_bias(self) -> np.ndarray:
+        """The bias with the input zero point folded in: acc = folded_bias + sum_j w * q_j (int64 [out])."""
+        return self.bias.astype(np.int64) - self.input_zero_point * self.weight.astype(np.int64).sum(axis=1)
+
+
+@dataclass(frozen=True)
+class QuantizedMLP:
+    """The quantized actor: per-feature input quantization, int8 layers, Q3.12 tanh table, Q15 action."""
+
+    input_inv_scale: np.ndarray  # float32 [in]
+    layers: tuple[QuantizedLayer, ...]
+    tanh_table: np.ndarray  # int32 [TANH_TABLE_SIZE], Q15 values of tanh(k / 16)
+
+    @property
+    def layer_sizes(self) -> tuple[int, ...]:
+        return (self.layers[0].weight.shape[1], *(layer.weight.shape[0] for layer in self.layers))
+
+    # ------------------------------------------------------------- reference arithmetic
+    def quantize_observation(self, observation: np.ndarray) -> np.ndarray:
+        """int32 [N, in] codes in [-127, 127]: float32 product, NaN -> 0, clamp, round half away from zero."""
+        scaled = np.asarray(observation, dtype=np.float32) * self.input_inv_scale
+        scaled = np.where(np.isnan(scaled), np.float32(0.0), scaled)
+        scaled = np.clip(scaled, np.float32(-INT8_MAX), np.float32(INT8_MAX))
+        rounded = np.where(scaled >= 0, scaled + np.float32(0.5), scaled - np.float32(0.5))
+        return rounded.astype(np.int32)  # the cast truncates toward zero, as C's
+
+    def output_codes(self, observation: np.ndarray) -> np.ndarray:
+        """int32 [N, 1] Q15 action codes, exactly what `rip_policy_q8.c` computes."""
+        codes = self.quantize_observation(observation).astype(np.int64)
+        for layer in self.layers:
+            accumulator = codes @ layer.weight.astype(np.int64).T + layer.folded_bias
+            _check_int32(accumulator, "accumulator")
+            requantized = requantize(accumulator, layer.multiplier, layer.shift)
+            if layer.output_zero_point is None:
+                codes = np.clip(requantized, -OUTPUT_CODE_MAX, OUTPUT_CODE_MAX)
+            else:
+                codes = np.clip(requantized + layer.output_zero_point, layer.output_zero_point, INT8_MAX)
+        return tanh_q15(codes, self.tanh_table).astype(np.int32)
+
+    def act(self, observation: np.ndarray) -> np.ndarray:
+        """float32 [N, 1] action in [-1, 1]: the Q15 code divided by 32767 in float32."""
+        return self.output_codes(observation).astype(np.float32) / np.float32(ACTION_CODE_MAX)
+
+    # ------------------------------------------------------------- file form
+    def to_json(self) -> str:
+        document = {
+            "format": FORMAT,
+            "input_inv_scale": [float(v) for v in self.input_inv_scale],
+            "tanh_table_q15": [int(v) for v in self.tanh_table],
+            "layers": [
+                {
+                    "weight": layer.weight.astype(int).tolist(),
+                    "weight_scale": [float(v) for v in layer.weight_scale],
+                    "bias": layer.bias.astype(int).tolist(),
+                    "input_scale": layer.input_scale,
+                    "input_zero_point": layer.input_zero_point,
+                    "output_scale": layer.output_scale,
+                    "output_zero_point": layer.output_zero_point,
+                    "multiplier": layer.multiplier.astype(int).tolist(),
+                    "shift": layer.shift.astype(int).tolist(),
+                }
+                for layer in self.layers
+            ],
+        }
+        return json.dumps(document, indent=1, sort_keys=True) + "\n"
+
+    def save(self, path: Path) -> None:
+        atomic_write_text(path, self.to_json())
+
+    @classmethod
+    def load(cls, path: Path) -> QuantizedMLP:
+        """The model in a file written by `save`, with an error naming the file and the bad key."""
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no such quantized-model file")
+        try:
+            document = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as error:
+            raise QuantizationError(f"{path}: not a JSON file ({error})") from None
+        if not isinstance(document, dict) or document.get("format") != FORMAT:
+            raise QuantizationError(f"{path}: 'format' is not {FORMAT!r}")
+        try:
+            layers = tuple(_layer_from_mapping(entry) for entry in document["layers"])
+            model = cls(
+                input_inv_scale=np.asarray(document["input_inv_scale"], dtype=np.float32),
+                layers=layers,
+                tanh_table=np.asarray(document["tanh_table_q15"], dtype=np.int32),
+            )
+        except KeyError as error:
+            raise QuantizationError(f"{path}: missing key {error}") from None
+        except (TypeError, ValueError) as error:
+            raise QuantizationError(f"{path}: {error}") from None
+        model.check()
+        return model
+
+    def check(self) -> None:
+        """Shapes chain from layer to layer and the table has its fixed size."""
+        width = self.input_inv_scale.shape[0]
+        for index, layer in enumerate(self.layers):
+            out_features, in_features = layer.weight.shape
+            if in_features != width:
+                raise QuantizationError(f"layers[{index}].weight has {in_features} inputs, expected {width}")
+            for name in ("weight_scale", "bias", "multiplier", "shift"):
+                if getattr(layer, name).shape != (out_features,):
+                    raise QuantizationError(f"layers[{index}].{name} must have {out_features} entries")
+            width = out_features
+        if self.tanh_table.shape != (TANH_TABLE_SIZE,):
+            raise QuantizationError(f"tanh_table_q15 must have {TANH_TABLE_SIZE} entries")
+
+
+def _layer_from_mapping(entry: dict[str, Any]) -> QuantizedLayer:
+    return QuantizedLayer(
+        weight=np.asarray(entry["weight"], dtype=np.int8),
+        weight_scale=np.asarray(entry["weight_scale"], dtype=np.float64),
+        bias=np.asarray(entry["bias"], dtype=np.int32),
+        input_scale=float(entry["input_scale"]),
+        input_zero_point=int(entry["input_zero_point"]),
+        output_scale=None if entry["output_scale"] is None else float(entry["output_scale"]),
+        output_zero_point=None if entry["output_zero_point"] is None else int(entry["output_zero_point"]),
+        multiplier=np.asarray(entry["multiplier"], dtype=np.int32),
+        shift=np.asarray(entry["shift"], dtype=np.int32),
+    )
+
+
+# ----------------------------------------------------------------- integer primitives
+def quantize_multiplier(real: float) -> tuple[int, int]:
+    """(multiplier, shift) with real = multiplier * 2^(shift - 31), multiplier in [2^30, 2^31) (TFLite's)."""
+    if not (real > 0 and math.isfinite(real)):
+        raise QuantizationError(f"requantization ratio {real!r} must be positive and finite")
+    mantissa, exponent = math.frexp(real)
+    multiplier = round(mantissa * (1 << 31))
+    if multiplier == 1 << 31:
+        multiplier //= 2
+        exponent += 1
+    if not 1 <= 31 - exponent <= 62:
+        raise QuantizationError(f"requantization ratio {real!r} is outside the 64-bit shift range")
+    return multiplier, exponent
+
+
+def requantize(accumulator: np.ndarray, multiplier: np.ndarray, shift: np.ndarray) -> np.ndarray:
+    """``round_half_up(acc * multiplier / 2^(31 - shift))`` in int64, as CMSIS-NN's single-rounding requantize."""
+    total_shift = 31 - shift.astype(np.int64)
+    product = accumulator.astype(np.int64) * multiplier.astype(np.int64)
+    return ((product >> (total_shift - 1)) + 1) >> 1
+
+
+def tanh_table() -> np.ndarray:
+    """Q15 tanh at k / 16, k = 0..128: the interpolation nodes over [0, 8]."""
+    nodes = np.arange(TANH_TABLE_SIZE, dtype=np.float64) * (1 << TANH_STEP_BITS) / (1 << OUTPUT_FRACTION_BITS)
+    return np.round(np.tanh(nodes) * ACTION_CODE_MAX).astype(np.int32)
+
+
+def tanh_q15(codes: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """Odd, linearly interpolated tanh of Q3.12 codes in [-32767, 32767] -> Q15 codes (int64)."""
+    magnitude = np.abs(codes)
+    index = magnitude >> TANH_STEP_BITS
+    fraction = magnitude & ((1 << TANH_STEP_BITS) - 1)
+    low = table[index].astype(np.int64)
+    high = table[index + 1].astype(np.int64)
+    value = low + (((high - low) * fraction + (1 << (TANH_STEP_BITS - 1))) >> TANH_STEP_BITS)
+    return np.where(codes < 0, -value, value)
+
+
+def _check_int32(values: np.ndarray, what: str) -> None:
+    info = np.iinfo(np.int32)
+    if values.size and (values.min() < info.min or values.max() > info.max):
+        raise QuantizationError(f"{what} leaves the int32 range ({values.min()}..{values.max()})")
+
+
+# ----------------------------------------------------------------- calibration
+def quantize_mlp(layers: tuple[DenseLayer, ...], calibration_observations: np.ndarray) -> QuantizedMLP:
+    """Post-training quantization of ReLU layers + final linear layer, ranges from the given observations."""
+    observations = np.asarray(calibration_observations, dtype=np.float64)
+    if observations.ndim != 2 or observations.shape[1] != layers[0].weight.shape[1] or len(observations) == 0:
+        raise QuantizationError(
+            f"calibration observations must be [N, {layers[0].weight.shape[1]}] with N > 0, "
+            f"got {list(observations.shape)}"
+        )
+    if not np.isfinite(observations).all():
+        raise QuantizationError("calibration observations hold NaN or inf")
+    feature_range = np.abs(observations).max(axis=0)
+    feature_range = np.where(feature_range > 0, feature_range, 1.0)
+    input_inv_scale = (INT8_MAX / feature_range).astype(np.float32)
+    # The scale the C code really applies is the inverse of the float32 constant it holds.
+    feature_scale = 1.0 / input_inv_scale.astype(np.float64)
+
+    activation = observations
+    input_scale, input_zero_point = 1.0, 0
+    quantized: list[QuantizedLayer] = []
+    for index, layer in enumerate(layers):
+        last = index == len(layers) - 1
+        weight = layer.weight.astype(np.float64)
+        if index == 0:
+            weight = weight * feature_scale  # fold the per-feature input scales into the columns
+        weight_range = np.abs(weight).max(axis=1)
+        weight_scale = np.where(weight_range > 0, weight_range / INT8_MAX, 1.0)
+        weight_codes = np.clip(np.round(weight / weight_scale[:, None]), -INT8_MAX, INT8_MAX).astype(np.int8)
+        accumulator_scale = input_scale * weight_scale
+        bias_codes = np.round(layer.bias.astype(np.float64) / accumulator_scale)
+        _check_int32(bias_codes, f"layer {index} bias")
+
+        activation = activation @ layer.weight.astype(np.float64).T + layer.bias.astype(np.float64)
+        if last:
+            output_scale, output_zero_point = None, None
+            ratios = accumulator_scale * (1 << OUTPUT_FRACTION_BITS)
+        else:
+            activation = np.maximum(activation, 0.0)
+            peak = activation.max()
+            output_scale = float(peak / (INT8_MAX - HIDDEN_ZERO_POINT)) if peak > 0 else 1.0
+            output_zero_point = HIDDEN_ZERO_POINT
+            ratios = accumulator_scale / output_scale
+        multipliers, shifts = zip(*(quantize_multiplier(float(r)) for r in ratios), strict=True)
+        quantized.append(
+            QuantizedLayer(
+                weight=weight_codes,
+                weight_scale=weight_scale,
+                bias=bias_codes.astype(np.int32),
+                input_scale=input_scale,
+                input_zero_point=input_zero_point,
+                output_scale=output_scale,
+                output_zero_point=output_zero_point,
+                multiplier=np.asarray(multipliers, dtype=np.int32),
+                shift=np.asarray(shifts, dtype=np.int32),
+            )
+        )
+        if not last:
+            input_scale, input_zero_point = output_scale, output_zero_point
+    model = QuantizedMLP(input_inv_scale=input_inv_scale, layers=tuple(quantized), tanh_table=tanh_table())
+    model.check()
+    return model
+
+
+# ----------------------------------------------------------------- QDQ ONNX
+def qdq_onnx(model: QuantizedMLP, opset: int, metadata: dict[str, str]) -> onnx.ModelProto:
+    """The quantized graph in ONNX QDQ form: float in, float out, int8 tensors between Quantize/Dequantize.
+
+    It holds the same int8 weights, int32 biases and activation scales as `model`; onnxruntime rounds
+    QuantizeLinear half to even, saturates inputs to -128 (the integer model to -127) and applies
+    tanh in float, so its actions differ from `QuantizedMLP.act` by up to a few int8 steps.
+    """
+    nodes: list[onnx.NodeProto] = []
+    initializers: list[onnx.TensorProto] = []
+
+    def constant(name: str, value: np.ndarray) -> str:
+        initializers.append(numpy_helper.from_array(np.ascontiguousarray(value), name))
+        return name
+
+    inv_scale = constant("input_inv_scale", model.input_inv_scale.astype(np.float32))
+    nodes.append(helper.make_node("Mul", ["observation", inv_scale], ["observation_scaled"]))
+    unit = constant("unit_scale", np.asarray(1.0, dtype=np.float32))
+    zero = constant("zero_int8", np.asarray(0, dtype=np.int8))
+    nodes.append(helper.make_node("QuantizeLinear", ["observation_scaled", unit, zero], ["observation_q"]))
+    nodes.append(helper.make_node("DequantizeLinear", ["observation_q", unit, zero], ["layer0_input"]))
+    current = "layer0_input"
+    for index, layer in enumerate(model.layers):
+        out_features = layer.weight.shape[0]
+        weight_scale = constant(f"layer{index}_weight_scale", layer.weight_scale.astype(np.float32))
+        weight_zero = constant(f"layer{index}_weight_zero", np.zeros(out_features, dtype=np.int8))
+        weight_q = constant(f"layer{index}_weight_q", layer.weight)
+        nodes.append(
+            helper.make_node(
+                "DequantizeLinear", [weight_q, weight_scale, weight_zero], [f"layer{index}_weight"], axis=0
+            )
+        )
+        bias_scale = constant(f"layer{index}_bias_scale", (layer.input_scale * layer.weight_scale).astype(np.float32))
+        bias_zero = constant(f"layer{index}_bias_zero", np.zeros(out_features, dtype=np.int32))
+        bias_q = constant(f"layer{index}_bias_q", layer.bias)
+        nodes.append(
+            helper.make_node("DequantizeLinear", [bias_q, bias_scale, bias_zero], [f"layer{index}_bias"], axis=0)
+        )
+        nodes.append(
+            helper.make_node(
+                "Gemm", [current, f"layer{index}_weight", f"layer{index}_bias"], [f"layer{index}_linear"], transB=1
+            )
+        )
+        if layer.output_scale is None:
+            nodes.append(helper.make_node("Tanh", [f"layer{index}_linear"], ["action"]))
+            continue
+        nodes.append(helper.make_node("Relu", [f"layer{index}_linear"], [f"layer{index}_relu"]))
+        scale = constant(f"layer{index}_output_scale", np.asarray(layer.output_scale, dtype=np.float32))
+        zero_point = constant(f"layer{index}_output_zero", np.asarray(layer.output_zero_point, dtype=np.int8))
+        nodes.append(helper.make_node("QuantizeLinear", [f"layer{index}_relu", scale, zero_point], [f"layer{index}_q"]))
+        current = f"layer{index + 1}_input"
+        nodes.append(helper.make_node("DequantizeLinear", [f"layer{index}_q", scale, zero_point], [current]))
+    in_features, out_features = model.layer_sizes[0], model.layer_sizes[-1]
+    graph = helper.make_graph(
+        nodes,
+        "rip_policy_int8_qdq",
+        [helper.make_tensor_value_info("observation", TensorProto.FLOAT, ["N", in_features])],
+        [helper.make_tensor_value_info("action", TensorProto.FLOAT, ["N", out_features])],
+        initializer=initializers,
+    )
+    proto = helper.make_model(graph, opset_imports=[helper.make_opsetid("", opset)], producer_name="rip-export")
+    proto.ir_version = min(proto.ir_version, 10)  # onnxruntime releases lag the newest IR version
+    helper.set_model_props(proto, metadata)
+    onnx.checker.check_model(proto, full_check=True)
+    return proto

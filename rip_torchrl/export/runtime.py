@@ -1,0 +1,109 @@
+"""Exported policies as callables for closed-loop validation: numpy float32 [N, 7] -> float32 [N, 1] in [-1, 1].
+
+- `OnnxActor(path)`: an ONNX file (`actor.onnx`, or the QDQ `actor_int8_qdq.onnx`) through onnxruntime.
+- `Int8Actor(path)`: the numpy integer reference of the int8 model (`actor_int8.json`, or the export
+  directory holding it); bit-exact with `rip_policy_q8.c`.
+- `CActor(c_source_path)`: a generated C file (`rip_policy_f32.c` or `rip_policy_q8.c`, with
+  `rip_policy.h` beside it) compiled by host gcc into a cached shared library and called through ctypes.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import onnxruntime
+
+from rip_torchrl.envs.transforms import OBSERVATION_DIM
+from rip_torchrl.export.c_codegen import HEADER_NAME
+from rip_torchrl.export.quantize import QuantizedMLP
+from rip_torchrl.export.toolchain import HOST_FLAGS, build_shared_library
+
+INT8_MODEL_NAME = "actor_int8.json"
+CACHE_DIR_ENV = "RIP_TORCHRL_CACHE"  # where CActor keeps its compiled libraries (default: the temp dir)
+
+
+def observation_batch(observation: np.ndarray) -> np.ndarray:
+    """A C-contiguous float32 [N, 7] copy-or-view, or a ValueError naming the shape."""
+    batch = np.ascontiguousarray(observation, dtype=np.float32)
+    if batch.ndim != 2 or batch.shape[1] != OBSERVATION_DIM:
+        raise ValueError(f"observation must be float32 [N, {OBSERVATION_DIM}], got shape {list(batch.shape)}")
+    return batch
+
+
+def _existing_file(path: str | Path, what: str) -> Path:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such {what}")
+    return path
+
+
+class OnnxActor:
+    """An exported ONNX actor run by onnxruntime on the CPU, one thread."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = _existing_file(path, "ONNX file")
+        options = onnxruntime.SessionOptions()
+        options.intra_op_num_threads = 1
+        options.inter_op_num_threads = 1
+        self.session = onnxruntime.InferenceSession(str(self.path), options, providers=["CPUExecutionProvider"])
+        inputs = [i.name for i in self.session.get_inputs()]
+        outputs = [o.name for o in self.session.get_outputs()]
+        if inputs != ["observation"] or outputs != ["action"]:
+            raise ValueError(f"{self.path}: expected input 'observation', output 'action'; got {inputs} -> {outputs}")
+        self.metadata: dict[str, str] = dict(self.session.get_modelmeta().custom_metadata_map)
+
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        (action,) = self.session.run(["action"], {"observation": observation_batch(observation)})
+        return np.asarray(action, dtype=np.float32)
+
+
+class Int8Actor:
+    """The integer reference model (`QuantizedMLP.act`) loaded from `actor_int8.json` or its export directory."""
+
+    def __init__(self, path: str | Path) -> None:
+        path = Path(path)
+        self.path = path / INT8_MODEL_NAME if path.is_dir() else path
+        self.model = QuantizedMLP.load(self.path)
+
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        return self.model.act(observation_batch(observation))
+
+
+class CActor:
+    """A generated C policy compiled with host gcc (-O2 -ffp-contract=off) and called through ctypes.
+
+    The library is cached under `$RIP_TORCHRL_CACHE` (default: the system temp dir) by the sha256 of
+    the source, the header and the flags, so a changed file is always rebuilt.
+    """
+
+    def __init__(self, c_source_path: str | Path, cache_dir: str | Path | None = None) -> None:
+        self.path = _existing_file(c_source_path, "C source file")
+        header = _existing_file(self.path.parent / HEADER_NAME, f"header (needed by {self.path.name})")
+        digest = hashlib.sha256()
+        for part in (self.path.read_bytes(), header.read_bytes(), " ".join(HOST_FLAGS).encode()):
+            digest.update(hashlib.sha256(part).digest())
+        cache = Path(cache_dir or os.environ.get(CACHE_DIR_ENV) or Path(tempfile.gettempdir()) / "rip_torchrl_cactor")
+        cache.mkdir(parents=True, exist_ok=True)
+        self.library_path = cache / f"{self.path.stem}_{digest.hexdigest()[:20]}.so"
+        if not self.library_path.is_file():
+            # Build under a private name, then rename: concurrent users never load a half-written library.
+            partial = cache / f".{self.library_path.name}.{os.getpid()}.tmp"
+            build_shared_library(self.path, partial)
+            os.replace(partial, self.library_path)
+        self._library = ctypes.CDLL(str(self.library_path))
+        self._act = self._library.rip_policy_act
+        self._act.argtypes = [ctypes.c_void_p]
+        self._act.restype = ctypes.c_float
+
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        batch = observation_batch(observation)
+        row_bytes = batch.strides[0]
+        base = batch.ctypes.data
+        act = self._act
+        action = np.fromiter((act(base + row * row_bytes) for row in range(batch.shape[0])), np.float32, len(batch))
+        return action.reshape(-1, 1)
