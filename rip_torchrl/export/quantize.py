@@ -36,7 +36,7 @@ import numpy as np
 import onnx
 from onnx import TensorProto, helper, numpy_helper
 
-from rip_torchrl.export.files import atomic_write_text
+from rip_torchrl.evaluation.files import write_text
 from rip_torchrl.export.source import DenseLayer
 
 FORMAT = "rip_torchrl.int8_mlp/1"
@@ -135,7 +135,7 @@ class QuantizedMLP:
         return json.dumps(document, indent=1, sort_keys=True) + "\n"
 
     def save(self, path: Path) -> None:
-        atomic_write_text(path, self.to_json())
+        write_text(path, self.to_json())
 
     @classmethod
     def load(cls, path: Path) -> QuantizedMLP:

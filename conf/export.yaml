@@ -1,0 +1,32 @@
+# rip-export: one trained actor -> actor.onnx, int8 model (+ QDQ ONNX), C sources, manifest.json.
+#   rip-export checkpoint=outputs/2026-12-13/10-00-00 out=export/reference   # run dir: best.pt, else actor.pt
+#   rip-export checkpoint=path/to/actor.pt out=/tmp/policy export.observations=2000
+# A checkpoint inside a run directory is exported and validated with the run's own plant, reward and
+# env config (.hydra/config.yaml); the plant given here must be the same one. A lone .pt file uses the
+# groups below.
+defaults:
+  - plant: seed_rip
+  - reward: default
+  - env: default
+  - override hydra/job_logging: stdout   # no log file in the working directory
+  - _self_
+
+checkpoint: null           # a rip-train run directory or an actor checkpoint (.pt)
+out: null                  # output directory (created)
+seed: 0                    # calibration rollouts use seed, closed-loop validation seed + 1
+threads: 1                 # torch intra-op threads
+export:
+  observations: 10000      # closed-loop observations for int8 calibration and every parity check
+  validation_episodes: 100 # seeded resets per exported variant in the closed-loop validation (0: skip)
+  opset: 18                # ONNX opset of actor.onnx and actor_int8_qdq.onnx (>= 17)
+  parity_tolerance: 1.0e-5 # max |action - PyTorch action| for actor.onnx and rip_policy_f32.c
+  int8_tolerance: 0.03     # 99th percentile of |int8 action - float action|
+  swing_up_time_tolerance: 0.1  # relative: each variant's median swing-up time vs the PyTorch actor's
+  arm_optimization: [-O3, -funroll-loops]  # arm-none-eabi-gcc flags for the flash/RAM report
+
+hydra:
+  output_subdir: null      # everything rip-export writes goes to `out`
+  run:
+    dir: .
+  job:
+    chdir: false

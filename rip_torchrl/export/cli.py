@@ -1,0 +1,334 @@
+"""`rip-export`: one trained actor -> every deployable form of it, each checked against the PyTorch actor.
+
+    rip-export checkpoint=<run dir | .pt> out=<dir>
+
+Writes to `out`: `actor.onnx` (float), `actor_int8.json` (the int8 model, read by `Int8Actor`),
+`actor_int8_qdq.onnx`, `rip_policy.h`, `rip_policy_f32.c`, `rip_policy_q8.c`, `train_config.yaml`
+(the run's config, when the checkpoint sits in a run directory) and, last, `manifest.json` with the
+parity, footprint and closed-loop numbers. A failed check exits non-zero after everything is written.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import hydra
+import numpy as np
+import onnx
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from rip_torchrl.config import CONFIG_DIR, ConfigError, build_dataclass, to_mapping
+from rip_torchrl.envs.factory import make_env
+from rip_torchrl.envs.transforms import OBSERVATION_KEYS
+from rip_torchrl.evaluation.files import atomic_path, write_json, write_text
+from rip_torchrl.evaluation.policies import ArrayPolicy, PolicyError
+from rip_torchrl.export import c_codegen
+from rip_torchrl.export.onnx_export import MIN_OPSET, export_float_onnx
+from rip_torchrl.export.quantize import QuantizationError, qdq_onnx, quantize_mlp
+from rip_torchrl.export.rollouts import closed_loop_observations, closed_loop_summary, matches_reference
+from rip_torchrl.export.runtime import INT8_MODEL_NAME, CActor, Int8Actor, OnnxActor
+from rip_torchrl.export.source import ActorSource, load_actor_source, sha256_of
+from rip_torchrl.export.toolchain import ToolchainError, cortex_m4_footprint
+from rip_torchrl.plant.params import PlantConfigError
+
+FLOAT_ONNX_NAME = "actor.onnx"
+QDQ_ONNX_NAME = "actor_int8_qdq.onnx"
+MANIFEST_NAME = "manifest.json"
+TRAIN_CONFIG_NAME = "train_config.yaml"
+MANIFEST_FORMAT = "rip_torchrl.export_manifest/1"
+
+
+class ExportCheckError(RuntimeError):
+    """An exported variant failed a parity or closed-loop check (the files and manifest are written)."""
+
+
+@dataclass(frozen=True)
+class ExportSettings:
+    """`conf/export.yaml` `export:` section."""
+
+    observations: int
+    validation_episodes: int
+    opset: int
+    parity_tolerance: float
+    int8_tolerance: float
+    swing_up_time_tolerance: float
+    arm_optimization: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        if self.observations < 1:
+            raise ValueError(f"observations = {self.observations}: must be >= 1")
+        if self.validation_episodes < 0:
+            raise ValueError(f"validation_episodes = {self.validation_episodes}: must be >= 0")
+        if self.opset < MIN_OPSET:
+            raise ValueError(f"opset = {self.opset}: must be >= {MIN_OPSET}")
+        for name in ("parity_tolerance", "int8_tolerance", "swing_up_time_tolerance"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} = {getattr(self, name)}: must be > 0")
+
+
+@dataclass(frozen=True)
+class ExportJob:
+    """The top-level keys of `conf/export.yaml`."""
+
+    checkpoint: str
+    out: str
+    seed: int
+    threads: int
+    export: ExportSettings
+
+    @classmethod
+    def from_config(cls, cfg: DictConfig) -> ExportJob:
+        for key in ("checkpoint", "out"):
+            if cfg.get(key) is None:
+                raise ConfigError(f"{key}: required (rip-export checkpoint=<run dir or .pt> out=<dir>)")
+        top = {key: cfg[key] for key in ("checkpoint", "out", "seed", "threads")}
+        settings = build_dataclass(ExportSettings, cfg.export, "export")
+        return cls(**vars(build_dataclass(cls, top | {"export": settings}, "rip-export")))
+
+
+def task_config(cfg: DictConfig, source: ActorSource) -> tuple[DictConfig, str]:
+    """The plant/reward/env config to validate with: the run's own if it has one, else the export config's."""
+    if source.run_config is None:
+        return cfg, "conf/export.yaml groups"
+    run_config_path = source.checkpoint_path.parent / ".hydra" / "config.yaml"
+    if to_mapping(source.run_config.plant) != to_mapping(cfg.plant):
+        raise ConfigError(
+            f"plant: the checkpoint was trained on plant {source.run_config.plant.get('name')!r} "
+            f"({run_config_path}) but the export config has plant {cfg.plant.get('name')!r} (or that plant "
+            f"file changed since training); pass plant={source.run_config.plant.get('name')}"
+        )
+    return source.run_config, str(run_config_path)
+
+
+def config_hash(task_cfg: DictConfig, source: ActorSource) -> str:
+    """sha256 of the plant, reward and env config the actor is exported for (canonical JSON)."""
+    relevant = {key: to_mapping(task_cfg[key]) for key in ("plant", "reward", "env")}
+    if "algo" in task_cfg:
+        relevant["algo"] = to_mapping(task_cfg.algo)
+    return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()
+
+
+def display_path(path: Path) -> str:
+    """`path` relative to the working directory when it lies below it (no machine-specific prefix)."""
+    resolved = path.resolve()
+    try:
+        return str(resolved.relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(resolved)
+
+
+def write_bytes(path: Path, data: bytes) -> None:
+    with atomic_path(path) as temporary:
+        temporary.write_bytes(data)
+
+
+def error_stats(values: np.ndarray, reference: np.ndarray) -> dict[str, float]:
+    difference = np.abs(values.astype(np.float64) - reference.astype(np.float64))
+    return {"max_abs": float(difference.max()), "p99_abs": float(np.percentile(difference, 99))}
+
+
+def training_summary(run_dir: Path) -> dict[str, dict[str, float]]:
+    """Last and best value of each scalar rip-train logged (`logs/scalars/<group>/<name>.csv`, rows step,value)."""
+    summary: dict[str, dict[str, float]] = {}
+    for path in sorted((run_dir / "logs" / "scalars").glob("*/*.csv")):
+        rows = []
+        with path.open() as handle:
+            for row in csv.reader(handle):
+                try:
+                    rows.append((float(row[0]), float(row[1])))
+                except (IndexError, ValueError):
+                    continue
+        if rows:
+            values = [value for _, value in rows if math.isfinite(value)]
+            summary[f"{path.parent.name}/{path.stem}"] = {
+                "last_step": rows[-1][0],
+                "last": rows[-1][1],
+                "max": max(values) if values else math.nan,
+            }
+    return summary
+
+
+class _Checks:
+    """The pass/fail list of the manifest."""
+
+    def __init__(self) -> None:
+        self.rows: list[dict[str, Any]] = []
+
+    def at_most(self, name: str, value: float, limit: float) -> None:
+        self.rows.append({"name": name, "value": value, "limit": limit, "passed": bool(value <= limit)})
+
+    def holds(self, name: str, passed: bool, detail: str) -> None:
+        self.rows.append({"name": name, "value": detail, "limit": None, "passed": bool(passed)})
+
+    @property
+    def failed(self) -> list[str]:
+        return [f"{row['name']} = {row['value']} (limit {row['limit']})" for row in self.rows if not row["passed"]]
+
+
+def run_export(cfg: DictConfig) -> dict[str, Any]:
+    """The whole export; returns the manifest. Raises ExportCheckError after writing if a check failed."""
+    job = ExportJob.from_config(cfg)
+    settings = job.export
+    torch.set_num_threads(job.threads)
+    out = Path(job.out)
+    started = time.perf_counter()
+
+    def progress(message: str) -> None:
+        print(f"[rip-export {time.perf_counter() - started:6.1f} s] {message}", flush=True)
+
+    source = load_actor_source(job.checkpoint, make_env(cfg))
+    task_cfg, config_source = task_config(cfg, source)
+    progress(f"actor {display_path(source.checkpoint_path)}: layers {source.layer_sizes}; config from {config_source}")
+
+    calibration_envs = math.ceil(settings.observations / make_env(task_cfg).base_env.max_steps)
+    env = make_env(task_cfg, batch_size=(calibration_envs,), seed=job.seed)
+    plant, period = env.base_env.plant, env.base_env.period
+    observations = closed_loop_observations(env, source.policy, settings.observations, job.seed)
+    with torch.no_grad():
+        torch_action = source.network(torch.from_numpy(observations)).numpy()
+    progress(f"{len(observations)} closed-loop observations from {calibration_envs} episodes")
+
+    constants = c_codegen.PolicyConstants(
+        plant_name=plant.name,
+        period_s=period,
+        voltage_scale=plant.motor.max_voltage,
+        checkpoint_sha256=source.checkpoint_sha256,
+    )
+    metadata = {
+        "plant": plant.name,
+        "period_s": repr(period),
+        "observation_order": ",".join(OBSERVATION_KEYS),
+        "voltage_scale": repr(plant.motor.max_voltage),
+        "action": "normalized motor voltage in [-1, 1]; volts = action * voltage_scale",
+        "source_checkpoint": display_path(source.checkpoint_path),
+        "checkpoint_sha256": source.checkpoint_sha256,
+        "config_hash": config_hash(task_cfg, source),
+    }
+    checks = _Checks()
+    parity: dict[str, Any] = {}
+
+    float_onnx = export_float_onnx(source.network, settings.opset, metadata)
+    write_bytes(out / FLOAT_ONNX_NAME, float_onnx.SerializeToString())
+    onnx.checker.check_model(str(out / FLOAT_ONNX_NAME), full_check=True)
+    onnx_actor = OnnxActor(out / FLOAT_ONNX_NAME)
+    parity["onnx_vs_pytorch"] = error_stats(onnx_actor(observations), torch_action)
+    checks.at_most("onnx_vs_pytorch.max_abs", parity["onnx_vs_pytorch"]["max_abs"], settings.parity_tolerance)
+
+    quantized = quantize_mlp(source.layers, observations)
+    quantized.save(out / INT8_MODEL_NAME)
+    int8_actor = Int8Actor(out / INT8_MODEL_NAME)
+    int8_action = int8_actor(observations)
+    parity["int8_reference_vs_pytorch"] = error_stats(int8_action, torch_action)
+    checks.at_most(
+        "int8_reference_vs_pytorch.p99_abs", parity["int8_reference_vs_pytorch"]["p99_abs"], settings.int8_tolerance
+    )
+    write_bytes(out / QDQ_ONNX_NAME, qdq_onnx(quantized, settings.opset, metadata).SerializeToString())
+    qdq_actor = OnnxActor(out / QDQ_ONNX_NAME)
+    qdq_action = qdq_actor(observations)
+    parity["qdq_onnx_vs_pytorch"] = error_stats(qdq_action, torch_action)
+    parity["qdq_onnx_vs_int8_reference"] = error_stats(qdq_action, int8_action)
+    progress(f"actor.onnx and int8 model written; parity {json.dumps(parity)}")
+
+    write_text(out / c_codegen.HEADER_NAME, c_codegen.render_header(source.layer_sizes, constants))
+    write_text(out / c_codegen.FLOAT_SOURCE_NAME, c_codegen.render_float_source(source.layers, constants))
+    write_text(out / c_codegen.INT8_SOURCE_NAME, c_codegen.render_int8_source(quantized, constants))
+    c_float_actor = CActor(out / c_codegen.FLOAT_SOURCE_NAME)
+    c_int8_actor = CActor(out / c_codegen.INT8_SOURCE_NAME)
+    parity["c_f32_vs_pytorch"] = error_stats(c_float_actor(observations), torch_action)
+    checks.at_most("c_f32_vs_pytorch.max_abs", parity["c_f32_vs_pytorch"]["max_abs"], settings.parity_tolerance)
+    c_int8_action = c_int8_actor(observations)
+    mismatches = int(np.count_nonzero(c_int8_action.view(np.uint32) != int8_action.view(np.uint32)))
+    parity["c_q8_vs_int8_reference_mismatches"] = mismatches
+    checks.holds("c_q8_bit_exact_with_int8_reference", mismatches == 0, f"{mismatches} of {len(observations)} differ")
+    footprint = {
+        name: cortex_m4_footprint(out / name, settings.arm_optimization).as_dict()
+        for name in (c_codegen.FLOAT_SOURCE_NAME, c_codegen.INT8_SOURCE_NAME)
+    }
+    progress(f"C sources written; Cortex-M4 footprint {json.dumps(footprint)}")
+
+    closed_loop: dict[str, Any] = {"episodes": settings.validation_episodes, "seed": job.seed + 1}
+    if settings.validation_episodes:
+        validation_env = make_env(task_cfg, batch_size=(settings.validation_episodes,), seed=job.seed + 1)
+        variants = {
+            "pytorch": source.policy,
+            "onnx": ArrayPolicy(onnx_actor, FLOAT_ONNX_NAME),
+            "int8_reference": ArrayPolicy(int8_actor, INT8_MODEL_NAME),
+            "c_f32": ArrayPolicy(c_float_actor, c_codegen.FLOAT_SOURCE_NAME),
+            "c_q8": ArrayPolicy(c_int8_actor, c_codegen.INT8_SOURCE_NAME),
+            "onnx_qdq": ArrayPolicy(qdq_actor, QDQ_ONNX_NAME),
+        }
+        for name, policy in variants.items():
+            closed_loop[name] = closed_loop_summary(validation_env, policy, job.seed + 1)
+            progress(f"closed loop {name}: {json.dumps(closed_loop[name])}")
+        # The QDQ graph rounds differently by design (docs/export.md); it is reported, not required to match.
+        for name in ("onnx", "int8_reference", "c_f32", "c_q8"):
+            matched = matches_reference(closed_loop[name], closed_loop["pytorch"], settings.swing_up_time_tolerance)
+            closed_loop[name]["matches_pytorch"] = matched
+            checks.holds(
+                f"closed_loop.{name}_matches_pytorch",
+                matched,
+                f"success {closed_loop[name]['success_rate']} vs {closed_loop['pytorch']['success_rate']}, "
+                f"median swing-up {closed_loop[name]['swing_up_time_median_s']} "
+                f"vs {closed_loop['pytorch']['swing_up_time_median_s']} s",
+            )
+
+    training: dict[str, Any] = {}
+    if source.run_config is not None:
+        run_dir = source.checkpoint_path.parent
+        write_text(out / TRAIN_CONFIG_NAME, OmegaConf.to_yaml(source.run_config))
+        training = {"run_dir": display_path(run_dir), "scalars": training_summary(run_dir)}
+    files = sorted(
+        name
+        for name in os.listdir(out)
+        if name in {FLOAT_ONNX_NAME, QDQ_ONNX_NAME, INT8_MODEL_NAME, TRAIN_CONFIG_NAME}
+        or name in {c_codegen.HEADER_NAME, c_codegen.FLOAT_SOURCE_NAME, c_codegen.INT8_SOURCE_NAME}
+    )
+    manifest = {
+        "format": MANIFEST_FORMAT,
+        "source": {
+            **metadata,
+            "config_source": display_path(Path(config_source)) if source.run_config is not None else config_source,
+            "layer_sizes": list(source.layer_sizes),
+        },
+        "files": {name: {"bytes": (out / name).stat().st_size, "sha256": sha256_of(out / name)} for name in files},
+        "calibration": {"observations": len(observations), "episodes": calibration_envs, "seed": job.seed},
+        "parity": parity,
+        "footprint_cortex_m4": footprint,
+        "closed_loop": closed_loop,
+        "training": training,
+        "checks": checks.rows,
+    }
+    write_json(out / MANIFEST_NAME, manifest)
+    progress(f"wrote {out / MANIFEST_NAME}")
+    if checks.failed:
+        raise ExportCheckError("failed checks: " + "; ".join(checks.failed) + f" (details in {out / MANIFEST_NAME})")
+    return manifest
+
+
+@hydra.main(config_path=str(CONFIG_DIR), config_name="export", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    try:
+        run_export(cfg)
+    except (
+        PolicyError,
+        ConfigError,
+        PlantConfigError,
+        QuantizationError,
+        ToolchainError,
+        ExportCheckError,
+        FileNotFoundError,
+    ) as error:
+        raise SystemExit(f"rip-export: error: {error}") from None
+
+
+if __name__ == "__main__":
+    main()
