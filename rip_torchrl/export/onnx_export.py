@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
+import logging
 import warnings
 
 import onnx
@@ -20,21 +23,28 @@ def export_float_onnx(network: nn.Module, opset: int, metadata: dict[str, str]) 
         raise ValueError(f"opset = {opset}: must be >= {MIN_OPSET}")
     network = network.eval()
     example = torch.zeros(2, OBSERVATION_DIM)
-    with warnings.catch_warnings():
-        # The exporter warns about optional torchvision ops and pytree internals that this graph never uses.
-        warnings.simplefilter("ignore", FutureWarning)
-        program = torch.onnx.export(
-            network,
-            (example,),
-            dynamo=True,
-            input_names=["observation"],
-            output_names=["action"],
-            dynamic_shapes=({0: torch.export.Dim("N")},),
-            opset_version=opset,
-            external_data=False,
-            optimize=True,
-            verbose=False,
-        )
+    exporter_log = logging.getLogger("torch.onnx")
+    level = exporter_log.level
+    exporter_log.setLevel(logging.ERROR)
+    # The exporter reports optional torchvision ops, pytree internals and its optimizer passes, none of which
+    # concern this graph; onnx.checker below is the check that counts.
+    try:
+        with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
+            warnings.simplefilter("ignore", FutureWarning)
+            program = torch.onnx.export(
+                network,
+                (example,),
+                dynamo=True,
+                input_names=["observation"],
+                output_names=["action"],
+                dynamic_shapes=({0: torch.export.Dim("N")},),
+                opset_version=opset,
+                external_data=False,
+                optimize=True,
+                verbose=False,
+            )
+    finally:
+        exporter_log.setLevel(level)
     proto = program.model_proto
     helper.set_model_props(proto, metadata)
     onnx.checker.check_model(proto, full_check=True)

@@ -1,0 +1,90 @@
+"""Generated C: the header's API, parity with PyTorch and the integer reference, Cortex-M4 builds, determinism."""
+
+import re
+
+import numpy as np
+import pytest
+
+from rip_torchrl.export.c_codegen import FLOAT_SOURCE_NAME, HEADER_NAME, INT8_SOURCE_NAME
+from rip_torchrl.export.runtime import CActor, Int8Actor
+from rip_torchrl.export.toolchain import ToolchainError, cortex_m4_footprint
+from tests.export.conftest import SHORT_EPISODES, run_export_cli
+
+C_FILES = (HEADER_NAME, FLOAT_SOURCE_NAME, INT8_SOURCE_NAME)
+
+
+def test_header_declares_exactly_the_interface_api(exported):
+    header = (exported / HEADER_NAME).read_text()
+    assert "#define RIP_POLICY_OBS_DIM 7\n" in header
+    assert "float rip_policy_act(const float obs[RIP_POLICY_OBS_DIM]);" in header
+    macros = dict(re.findall(r"#define (RIP_POLICY_\w+) (\S+)", header))
+    assert macros["RIP_POLICY_ACTION_DIM"] == "1"
+    assert (macros["RIP_POLICY_HIDDEN_1"], macros["RIP_POLICY_HIDDEN_2"]) == ("64", "64")
+    assert float(macros["RIP_POLICY_VOLTAGE_SCALE"].rstrip("f")) == 24.0  # seed_rip motor.max_voltage
+    assert float(macros["RIP_POLICY_PERIOD_S"].rstrip("f")) == np.float32(0.005)
+
+
+def test_sources_are_self_contained_const_arrays_without_allocation(exported):
+    for name in (FLOAT_SOURCE_NAME, INT8_SOURCE_NAME):
+        source = (exported / name).read_text()
+        includes = set(re.findall(r"#include [<\"]([^>\"]+)[>\"]", source))
+        assert includes <= {HEADER_NAME, "math.h", "stdint.h"}, f"{name} includes {includes}"
+        assert not re.search(r"\b(malloc|calloc|free|static float|static int)\b", source), name
+        assert "float rip_policy_act(const float obs[RIP_POLICY_OBS_DIM])" in source
+        assert re.findall(r"static const \w+ W0\[", source), f"{name}: weights are not const"
+
+
+def test_float_c_matches_pytorch_on_closed_loop_observations(exported, closed_loop_obs, torch_actions):
+    actions = CActor(exported / FLOAT_SOURCE_NAME)(closed_loop_obs)
+    difference = float(np.abs(actions - torch_actions).max())
+    print(f"C float (gcc -ffp-contract=off) vs PyTorch on {len(closed_loop_obs)} obs: max |diff| = {difference:.3g}")
+    assert difference <= 1e-5, f"max |C f32 - torch| = {difference}"
+
+
+def test_int8_c_is_bit_exact_with_the_numpy_integer_reference(exported, closed_loop_obs):
+    c_actions = CActor(exported / INT8_SOURCE_NAME)(closed_loop_obs)
+    reference = Int8Actor(exported)(closed_loop_obs)
+    mismatches = int(np.count_nonzero(c_actions.view(np.uint32) != reference.view(np.uint32)))
+    assert mismatches == 0, f"{mismatches} of {len(closed_loop_obs)} int8 C actions differ from the reference"
+
+
+def test_int8_c_handles_out_of_range_and_nan_inputs_like_the_reference(exported):
+    extreme = np.array(
+        [[1.0, 0.0, 1e6, 0.0, -1.0, -1e6, 1.0], [np.nan, 1.0, 0.0, np.nan, 0.0, np.inf, -np.inf]], np.float32
+    )
+    c_actions = CActor(exported / INT8_SOURCE_NAME)(extreme)
+    assert np.array_equal(c_actions, Int8Actor(exported)(extreme))
+    assert np.all(np.abs(c_actions) <= 1.0)
+
+
+@pytest.mark.parametrize("optimization", [("-O2",), ("-O3", "-funroll-loops"), ("-Os",)])
+def test_both_sources_build_warning_free_for_cortex_m4_within_the_weight_budget(exported, optimization):
+    float_build = cortex_m4_footprint(exported / FLOAT_SOURCE_NAME, optimization)
+    int8_build = cortex_m4_footprint(exported / INT8_SOURCE_NAME, optimization)
+    print(f"{' '.join(optimization)}: f32 {float_build.as_dict()}, q8 {int8_build.as_dict()}")
+    assert float_build.rodata <= 19 * 1024, f"float weights {float_build.rodata} B > 19 KB"
+    assert int8_build.rodata <= 6 * 1024, f"int8 weights {int8_build.rodata} B > 6 KB"
+    assert float_build.data == float_build.bss == int8_build.data == int8_build.bss == 0, "no static RAM"
+
+
+def test_a_compiler_error_names_the_source(tmp_path, exported):
+    broken = tmp_path / FLOAT_SOURCE_NAME
+    (tmp_path / HEADER_NAME).write_text((exported / HEADER_NAME).read_text())
+    broken.write_text((exported / FLOAT_SOURCE_NAME).read_text().replace("return tanhf(z);", "return tanhf(z)"))
+    with pytest.raises(ToolchainError, match=re.escape(FLOAT_SOURCE_NAME)):
+        CActor(broken, cache_dir=tmp_path / "cache")
+    with pytest.raises(ToolchainError, match=re.escape(FLOAT_SOURCE_NAME)):
+        cortex_m4_footprint(broken)
+
+
+def test_regenerating_from_the_same_checkpoint_gives_byte_identical_files(tmp_path, exported, actor_checkpoint):
+    result = run_export_cli(
+        f"checkpoint={actor_checkpoint}",
+        f"out={tmp_path}",
+        SHORT_EPISODES,
+        "export.observations=10000",
+        "export.validation_episodes=0",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    for name in (*C_FILES, "actor_int8.json", "actor.onnx", "actor_int8_qdq.onnx"):
+        assert (tmp_path / name).read_bytes() == (exported / name).read_bytes(), f"{name} differs on re-export"
