@@ -1,9 +1,10 @@
 # rip-export: one trained actor -> actor.onnx, int8 model (+ QDQ ONNX), C sources, manifest.json.
 #   rip-export checkpoint=outputs/2026-12-13/10-00-00 out=export/reference   # run dir: best.pt, else actor.pt
 #   rip-export checkpoint=path/to/actor.pt out=/tmp/policy export.observations=2000
-# A checkpoint inside a run directory is exported and validated with the run's own plant, reward and
-# env config (.hydra/config.yaml); the plant given here must be the same one. A lone .pt file uses the
-# groups below.
+# The plant, reward and env groups below (with overrides) are what the export and its closed-loop
+# validation use. For a checkpoint inside a run directory the plant must be the one in the run's
+# .hydra/config.yaml (its constants go into the exported files); reward/env groups that differ from the
+# run's are listed in manifest.json.
 defaults:
   - plant: seed_rip
   - reward: default

@@ -95,25 +95,35 @@ class ExportJob:
         return cls(**vars(build_dataclass(cls, top | {"export": settings}, "rip-export")))
 
 
-def task_config(cfg: DictConfig, source: ActorSource) -> tuple[DictConfig, str]:
-    """The plant/reward/env config to validate with: the run's own if it has one, else the export config's."""
+TASK_GROUPS = ("plant", "reward", "env")
+
+
+def differences_from_training(cfg: DictConfig, source: ActorSource) -> list[str]:
+    """The reward/env groups in which the export config differs from the run's saved config.
+
+    The export config is what the export and its validation use; the plant must be the one the actor was
+    trained on, since the exported files carry its constants.
+    """
     if source.run_config is None:
-        return cfg, "conf/export.yaml groups"
+        return []
     run_config_path = source.checkpoint_path.parent / ".hydra" / "config.yaml"
+    trained_plant = source.run_config.plant.get("name")
     if to_mapping(source.run_config.plant) != to_mapping(cfg.plant):
         raise ConfigError(
-            f"plant: the checkpoint was trained on plant {source.run_config.plant.get('name')!r} "
-            f"({run_config_path}) but the export config has plant {cfg.plant.get('name')!r} (or that plant "
-            f"file changed since training); pass plant={source.run_config.plant.get('name')}"
+            f"plant: the checkpoint was trained on plant {trained_plant!r} ({run_config_path}) but the export "
+            f"config has plant {cfg.plant.get('name')!r} (or that plant file changed since training); "
+            f"pass plant={trained_plant}"
         )
-    return source.run_config, str(run_config_path)
+    return [
+        group
+        for group in TASK_GROUPS[1:]
+        if group in source.run_config and to_mapping(source.run_config[group]) != to_mapping(cfg[group])
+    ]
 
 
-def config_hash(task_cfg: DictConfig, source: ActorSource) -> str:
-    """sha256 of the plant, reward and env config the actor is exported for (canonical JSON)."""
-    relevant = {key: to_mapping(task_cfg[key]) for key in ("plant", "reward", "env")}
-    if "algo" in task_cfg:
-        relevant["algo"] = to_mapping(task_cfg.algo)
+def config_hash(cfg: DictConfig) -> str:
+    """sha256 of the plant, reward and env config the actor is exported and validated with (canonical JSON)."""
+    relevant = {group: to_mapping(cfg[group]) for group in TASK_GROUPS}
     return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()
 
 
@@ -185,12 +195,15 @@ def run_export(cfg: DictConfig) -> dict[str, Any]:
     def progress(message: str) -> None:
         print(f"[rip-export {time.perf_counter() - started:6.1f} s] {message}", flush=True)
 
-    source = load_actor_source(job.checkpoint, make_env(cfg))
-    task_cfg, config_source = task_config(cfg, source)
-    progress(f"actor {display_path(source.checkpoint_path)}: layers {source.layer_sizes}; config from {config_source}")
+    single_env = make_env(cfg)
+    source = load_actor_source(job.checkpoint, single_env)
+    differences = differences_from_training(cfg, source)
+    progress(f"actor {display_path(source.checkpoint_path)}: layers {source.layer_sizes}")
+    if differences:
+        progress(f"note: the export config's {' and '.join(differences)} differ from the training run's")
 
-    calibration_envs = math.ceil(settings.observations / make_env(task_cfg).base_env.max_steps)
-    env = make_env(task_cfg, batch_size=(calibration_envs,), seed=job.seed)
+    calibration_envs = math.ceil(settings.observations / single_env.base_env.max_steps)
+    env = make_env(cfg, batch_size=(calibration_envs,), seed=job.seed)
     plant, period = env.base_env.plant, env.base_env.period
     observations = closed_loop_observations(env, source.policy, settings.observations, job.seed)
     with torch.no_grad():
@@ -211,7 +224,7 @@ def run_export(cfg: DictConfig) -> dict[str, Any]:
         "action": "normalized motor voltage in [-1, 1]; volts = action * voltage_scale",
         "source_checkpoint": display_path(source.checkpoint_path),
         "checkpoint_sha256": source.checkpoint_sha256,
-        "config_hash": config_hash(task_cfg, source),
+        "config_hash": config_hash(cfg),
     }
     checks = _Checks()
     parity: dict[str, Any] = {}
@@ -257,7 +270,7 @@ def run_export(cfg: DictConfig) -> dict[str, Any]:
 
     closed_loop: dict[str, Any] = {"episodes": settings.validation_episodes, "seed": job.seed + 1}
     if settings.validation_episodes:
-        validation_env = make_env(task_cfg, batch_size=(settings.validation_episodes,), seed=job.seed + 1)
+        validation_env = make_env(cfg, batch_size=(settings.validation_episodes,), seed=job.seed + 1)
         variants = {
             "pytorch": source.policy,
             "onnx": ArrayPolicy(onnx_actor, FLOAT_ONNX_NAME),
@@ -296,7 +309,7 @@ def run_export(cfg: DictConfig) -> dict[str, Any]:
         "format": MANIFEST_FORMAT,
         "source": {
             **metadata,
-            "config_source": display_path(Path(config_source)) if source.run_config is not None else config_source,
+            "groups_differing_from_training": differences,
             "layer_sizes": list(source.layer_sizes),
         },
         "files": {name: {"bytes": (out / name).stat().st_size, "sha256": sha256_of(out / name)} for name in files},

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 from tensordict.nn import TensorDictModule
 from torchrl.data import Bounded
 
@@ -47,9 +47,20 @@ def save_actor_checkpoint(path: Path, hidden_sizes=(64, 64), algo_hidden_sizes=N
     return path
 
 
+def make_run_directory(run_dir: Path, *overrides: str) -> Path:
+    """A rip-train-shaped run directory: `.hydra/config.yaml` (composed with `overrides`) and `actor.pt`."""
+    (run_dir / ".hydra").mkdir(parents=True, exist_ok=True)
+    OmegaConf.save(compose_config(list(overrides)), run_dir / ".hydra" / "config.yaml")
+    return save_actor_checkpoint(run_dir / "actor.pt")
+
+
 @pytest.fixture(scope="session")
 def actor_checkpoint(tmp_path_factory) -> Path:
-    return save_actor_checkpoint(tmp_path_factory.mktemp("checkpoint") / "actor.pt")
+    """`actor.pt` of a random actor in a run directory whose config has 1 s episodes, with one logged scalar."""
+    run_dir = tmp_path_factory.mktemp("run")
+    (run_dir / "logs" / "scalars" / "eval").mkdir(parents=True)
+    (run_dir / "logs" / "scalars" / "eval" / "return.csv").write_text("10000,120.5\n20000,310.25\n")
+    return make_run_directory(run_dir, SHORT_EPISODES)
 
 
 @pytest.fixture(scope="session")

@@ -5,11 +5,18 @@ import os
 import re
 
 import pytest
+from hydra.errors import ConfigCompositionException
 
 from rip_torchrl.config import ConfigError
 from rip_torchrl.evaluation.policies import PolicyError
 from rip_torchrl.export.cli import run_export
-from tests.export.conftest import SHORT_EPISODES, export_config, run_export_cli, save_actor_checkpoint
+from tests.export.conftest import (
+    SHORT_EPISODES,
+    export_config,
+    make_run_directory,
+    run_export_cli,
+    save_actor_checkpoint,
+)
 
 EXPECTED_FILES = {
     "actor.onnx",
@@ -38,6 +45,9 @@ def test_cli_writes_every_file_and_a_manifest_whose_checks_pass(exported):
     for name in ("rip_policy_f32.c", "rip_policy_q8.c"):
         footprint = manifest["footprint_cortex_m4"][name]
         assert footprint["flash"] >= footprint["rodata"] > 0, footprint
+    assert manifest["source"]["groups_differing_from_training"] == []
+    assert manifest["training"]["scalars"]["eval/return"] == {"last_step": 20000, "last": 310.25, "max": 310.25}
+    assert (exported / "train_config.yaml").read_text().count("episode_time: 1.0") == 1
     closed_loop = manifest["closed_loop"]
     assert closed_loop["episodes"] == 4
     for name in ("pytorch", "onnx", "int8_reference", "c_f32", "c_q8", "onnx_qdq"):
@@ -68,6 +78,12 @@ def test_a_checkpoint_of_the_wrong_architecture_names_the_file_and_the_mismatch(
     assert "size mismatch" in str(error.value)
 
 
+def test_a_plant_other_than_the_training_runs_is_refused_with_the_fix(tmp_path, quick):
+    checkpoint = make_run_directory(tmp_path, "plant=qube_servo2")
+    with pytest.raises(ConfigError, match=r"trained on plant 'qube_servo2' .* pass plant=qube_servo2"):
+        run_export(export_config(f"checkpoint={checkpoint}", *quick))
+
+
 def test_a_file_that_is_not_a_checkpoint_is_refused(tmp_path, quick):
     junk = tmp_path / "actor.pt"
     junk.write_text("not a checkpoint")
@@ -82,6 +98,8 @@ def test_config_mistakes_name_the_key(actor_checkpoint, quick):
         run_export(export_config(f"checkpoint={actor_checkpoint}", "export.observations=many", *quick))
     with pytest.raises(ConfigError, match="opset = 13: must be >= 17"):
         run_export(export_config(f"checkpoint={actor_checkpoint}", "export.opset=13", *quick))
+    with pytest.raises(ConfigCompositionException, match="observationz"):
+        export_config(f"checkpoint={actor_checkpoint}", "export.observationz=5", *quick)
 
 
 def test_the_cli_reports_an_error_in_one_line_and_exits_non_zero(tmp_path):
@@ -89,5 +107,3 @@ def test_the_cli_reports_an_error_in_one_line_and_exits_non_zero(tmp_path):
     assert result.returncode != 0
     assert f"rip-export: error: checkpoint = {tmp_path / 'missing.pt'}: no such file" in result.stderr
     assert not (tmp_path / "out").exists()
-    result = run_export_cli("checkpoint=x", "out=y", "export.observationz=5")
-    assert result.returncode != 0 and "observationz" in result.stderr
