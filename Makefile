@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: train test lint bench-sim clean
+.PHONY: train test lint bench-sim clean reference
 
 # torch first and pinned: this release is on the machine's disk as a CPU build,
 # a bare `torch` resolved by pip would pull a multi-GB CUDA build.
@@ -18,6 +18,16 @@ $(STAMP): pyproject.toml
 # The main job: TD3 on the default config (seed_rip), run dir under outputs/.
 train: $(STAMP)
 	$(BIN)/rip-train
+
+# The shipped reference policy (INTERFACES.md): TD3 on the default config (plant=seed_rip), exported to
+# export/reference/ (ONNX, int8, C, manifest with parity and closed-loop checks), then evaluated by rip-eval.
+REFERENCE_RUN := outputs/reference
+reference: $(STAMP)
+	$(BIN)/rip-train hydra.run.dir=$(REFERENCE_RUN)
+	$(BIN)/rip-export checkpoint=$(REFERENCE_RUN) out=export/reference
+	$(BIN)/rip-eval policy=onnx path=export/reference/actor.onnx hydra.run.dir=export/reference/eval/onnx
+	$(BIN)/rip-eval policy=c path=export/reference/rip_policy_q8.c plots.animation=false \
+		hydra.run.dir=export/reference/eval/c_q8
 
 lint: $(STAMP)
 	$(BIN)/ruff check rip_torchrl tests benchmarks
