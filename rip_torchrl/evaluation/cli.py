@@ -12,11 +12,13 @@ Writes to the Hydra run dir: `metrics.json`, `trajectories.png`, `swing_up.gif`,
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import hydra
 import torch
+from hydra import compose, initialize_config_dir
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
@@ -61,6 +63,12 @@ class EvalConfig:
         return cls(
             **vars(build_dataclass(cls, top, "eval")) | {"plots": build_dataclass(PlotConfig, cfg.plots, "plots")}
         )
+
+
+def compose_eval_config(overrides: Sequence[str] = ()) -> DictConfig:
+    """`conf/eval.yaml` with Hydra overrides, outside a Hydra app (the Python API of `rip-eval`)."""
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        return compose(config_name="eval", overrides=list(overrides))
 
 
 def median_episode(swing_up_time: torch.Tensor) -> int:

@@ -79,7 +79,7 @@ class Setting:
 COLUMNS = (
     "group", "parameter", "perturbation", "random_range", "counts_per_revolution", "angle_noise_std",
     "action_delay", "episodes", "success_rate", "swing_up_time_median", "swing_up_time_worst",
-    "arm_rmse_median", "pendulum_rmse_median", "max_abs_arm_angle_worst",
+    "arm_rmse_median", "pendulum_rmse_median", "max_abs_arm_angle_worst", "rms_voltage_median",
 )  # fmt: skip
 
 
@@ -132,6 +132,7 @@ def run_sweep(sweep: SweepConfig, cfg: DictConfig, policy: Policy, seed: int, ar
             "arm_rmse_median": summary["arm_rmse"]["median"],
             "pendulum_rmse_median": summary["pendulum_rmse"]["median"],
             "max_abs_arm_angle_worst": summary["max_abs_arm_angle"]["worst"],
+            "rms_voltage_median": summary["rms_voltage"]["median"],
         }
         rows.append(row)
         progress(
