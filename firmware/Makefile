@@ -1,0 +1,108 @@
+# Firmware build: `make` builds the QEMU and STM32F4 images and checks their flash/RAM budget;
+# `make check` runs the core's unit tests on the host and on QEMU.
+#
+#   PRECISION=f32|q8         which policy source (rip_policy_f32.c / rip_policy_q8.c) to link
+#   POLICY_DIR=<dir>         where rip_policy.h and the sources are (default: ../export/reference if it
+#                            holds them, else sources generated from a randomly initialised actor)
+#   CONFIG="plant=... ..."   Hydra overrides the constants header is generated from (on top of env=sim2real)
+PYTHON ?= ../.venv/bin/python
+PRECISION ?= f32
+CONFIG ?=
+REFERENCE_DIR := ../export/reference
+BUILD ?= build
+FLASH_BUDGET ?= 32768
+RAM_BUDGET ?= 8192
+
+ifeq ($(PRECISION),f32)
+else ifeq ($(PRECISION),q8)
+else
+$(error PRECISION=$(PRECISION): expected f32 or q8)
+endif
+
+ifeq ($(origin POLICY_DIR),undefined)
+ifneq ($(wildcard $(REFERENCE_DIR)/rip_policy.h),)
+POLICY_DIR := $(REFERENCE_DIR)
+else
+POLICY_DIR := $(BUILD)/random_policy
+endif
+endif
+POLICY_SOURCE := $(POLICY_DIR)/rip_policy_$(PRECISION).c
+CONFIG_KEY := $(shell printf '%s' "$(CONFIG)" | cksum | cut -d' ' -f1)
+GENERATED := $(BUILD)/generated/$(CONFIG_KEY)
+CONSTANTS := $(GENERATED)/rip_constants.h
+
+CORE := core/rip_protocol.c core/rip_control.c core/rip_app.c
+INCLUDES := -Icore -I$(GENERATED) -I$(POLICY_DIR)
+POLICY_FLAGS := $(if $(filter q8,$(PRECISION)),-DRIP_POLICY_Q8)
+# No FMA contraction: the float32 operations then round exactly like torch's, step by step.
+COMMON_FLAGS := -std=c11 -Wall -Wextra -O2 -ffp-contract=off -ffunction-sections -fdata-sections $(POLICY_FLAGS)
+
+ARM_CC ?= arm-none-eabi-gcc
+ARM_FLAGS := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 $(COMMON_FLAGS) -Iboards/common
+ARM_LINK := -nostartfiles -Wl,--gc-sections -Lboards/common
+HOST_CC ?= cc
+QEMU ?= qemu-system-arm
+QEMU_TEST_FLAGS := -machine mps2-an386 -nographic -monitor none -serial null \
+	-semihosting-config enable=on,target=native -icount shift=0
+
+QEMU_DIR := $(BUILD)/qemu-$(PRECISION)
+STM32_DIR := $(BUILD)/stm32f4-$(PRECISION)
+HOST_DIR := $(BUILD)/host-$(PRECISION)
+
+.PHONY: all qemu stm32f4 host-test qemu-test check harnesses plugin clean
+all: qemu stm32f4
+
+qemu: $(QEMU_DIR)/firmware.elf
+stm32f4: $(STM32_DIR)/firmware.elf $(STM32_DIR)/firmware.hex
+harnesses: $(HOST_DIR)/harness $(HOST_DIR)/fuzz $(QEMU_DIR)/harness.elf
+plugin: $(BUILD)/insn_count.so
+check: host-test qemu-test
+
+$(CONSTANTS): ../rip_torchrl/hil/constants.py $(wildcard ../conf/plant/*.yaml) $(wildcard ../conf/env/*.yaml)
+	$(PYTHON) -m rip_torchrl.hil.constants --out $@ $(CONFIG)
+
+$(BUILD)/random_policy/rip_policy.h $(BUILD)/random_policy/rip_policy_f32.c $(BUILD)/random_policy/rip_policy_q8.c &:
+	$(PYTHON) -m rip_torchrl.hil.policy_sources --out $(BUILD)/random_policy
+
+$(QEMU_DIR)/firmware.elf: $(CORE) boards/qemu/board.c boards/qemu/vectors.c boards/common/startup.c $(POLICY_SOURCE) $(CONSTANTS) $(wildcard core/*.h boards/common/*)
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_FLAGS) $(INCLUDES) $(ARM_LINK) -Tboards/qemu/mps2_an386.ld -o $@ \
+		$(CORE) boards/qemu/board.c boards/qemu/vectors.c boards/common/startup.c $(POLICY_SOURCE) \
+		--specs=nano.specs --specs=nosys.specs -lm -Wl,-Map=$(@:.elf=.map)
+	tools/size_budget.sh $@ $(FLASH_BUDGET) $(RAM_BUDGET)
+
+$(STM32_DIR)/firmware.elf: $(CORE) boards/stm32f4/board.c boards/common/startup.c $(POLICY_SOURCE) $(CONSTANTS) $(wildcard core/*.h boards/common/* boards/stm32f4/*.h)
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_FLAGS) $(INCLUDES) $(ARM_LINK) -Tboards/stm32f4/stm32f446re.ld -o $@ \
+		$(CORE) boards/stm32f4/board.c boards/common/startup.c $(POLICY_SOURCE) \
+		--specs=nano.specs --specs=nosys.specs -lm -Wl,-Map=$(@:.elf=.map)
+	tools/size_budget.sh $@ $(FLASH_BUDGET) $(RAM_BUDGET)
+
+$(STM32_DIR)/firmware.hex: $(STM32_DIR)/firmware.elf
+	arm-none-eabi-objcopy -O ihex $< $@
+
+# Unit-test and harness images: the host board's memory HAL, printf and files through semihosting.
+$(QEMU_DIR)/%.elf: tests/%.c $(CORE) boards/host/board.c boards/qemu/vectors.c boards/common/startup.c $(POLICY_SOURCE) $(CONSTANTS) $(wildcard core/*.h tests/*.h)
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_FLAGS) $(INCLUDES) -Iboards/host -Itests $(ARM_LINK) -Tboards/qemu/mps2_an386.ld \
+		-Wl,--defsym=STACK_SIZE=0x8000 -Wl,--defsym=HEAP_SIZE=0x20000 -o $@ \
+		$< $(CORE) boards/host/board.c boards/qemu/vectors.c boards/common/startup.c tests/semihosting.c \
+		$(POLICY_SOURCE) --specs=rdimon.specs -lm
+
+$(HOST_DIR)/%: tests/%.c $(CORE) boards/host/board.c $(POLICY_SOURCE) $(CONSTANTS) $(wildcard core/*.h tests/*.h)
+	@mkdir -p $(@D)
+	$(HOST_CC) $(COMMON_FLAGS) $(INCLUDES) -Iboards/host -Itests -o $@ $< $(CORE) boards/host/board.c $(POLICY_SOURCE) -lm
+
+host-test: $(HOST_DIR)/test_core
+	$(HOST_DIR)/test_core
+
+qemu-test: $(QEMU_DIR)/test_core.elf
+	$(QEMU) $(QEMU_TEST_FLAGS) -kernel $<
+
+# The instruction-counting TCG plugin (host shared object; QEMU's plugin API declared in the source).
+$(BUILD)/insn_count.so: tools/insn_count.c
+	@mkdir -p $(@D)
+	$(HOST_CC) -shared -fPIC -O2 -Wall -Wextra -o $@ $<
+
+clean:
+	rm -rf $(BUILD)

@@ -1,0 +1,23 @@
+/* Cortex-M4 core registers shared by the boards (ARMv7-M Architecture Reference Manual, B3). */
+#ifndef RIP_CORTEX_M_H
+#define RIP_CORTEX_M_H
+
+#include <stdint.h>
+
+#define RIP_REG32(address) (*(volatile uint32_t *)(address))
+
+#define SYST_CSR RIP_REG32(0xE000E010u) /* SysTick control: ENABLE bit0, TICKINT bit1, CLKSOURCE bit2 */
+#define SYST_RVR RIP_REG32(0xE000E014u)
+#define SYST_CVR RIP_REG32(0xE000E018u)
+#define SCB_CPACR RIP_REG32(0xE000ED88u) /* CP10/CP11 access: the FPU */
+#define SCB_AIRCR RIP_REG32(0xE000ED0Cu)
+#define NVIC_ISER(n) RIP_REG32(0xE000E100u + 4u * (n))
+#define NVIC_IPR_BYTE(irq) (*(volatile uint8_t *)(0xE000E400u + (irq)))
+#define DWT_CTRL RIP_REG32(0xE0001000u)
+#define DWT_CYCCNT RIP_REG32(0xE0001004u)
+#define DEMCR RIP_REG32(0xE000EDFCu)
+
+static inline void rip_disable_irq(void) { __asm volatile("cpsid i" ::: "memory"); }
+static inline void rip_enable_irq(void) { __asm volatile("cpsie i" ::: "memory"); }
+
+#endif

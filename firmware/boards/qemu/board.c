@@ -1,0 +1,87 @@
+/* QEMU mps2-an386 (Cortex-M4F): the plant is on the host. Encoder counts arrive in SENSOR frames on
+ * CMSDK UART0 and the action leaves in ACTION frames; SysTick gives the time base and a software watchdog. */
+#include <stdint.h>
+
+#include "cortex_m.h"
+#include "rip_app.h"
+#include "rip_hal.h"
+
+#define UART0_DATA RIP_REG32(0x40004000u)
+#define UART0_STATE RIP_REG32(0x40004004u) /* bit0 TX full, bit1 RX full */
+#define UART0_CTRL RIP_REG32(0x40004008u)  /* bit0 TX enable, bit1 RX enable */
+#define UART0_BAUDDIV RIP_REG32(0x40004010u)
+
+#define SYSCLK_HZ 25000000u /* the MPS2 FPGA clock SysTick counts */
+#define TICKS_PER_MS (SYSCLK_HZ / 1000u)
+/* The host process is the plant: a silent second means it is gone (virtual time under -icount). */
+#define LINK_TIMEOUT_US 1000000u
+#define WATCHDOG_TIMEOUT_MS 100u
+#define PWM_MAX_COMPARE 1000u
+
+static volatile uint32_t milliseconds;
+static volatile uint32_t last_kick_ms;
+static rip_app app;
+
+void SysTick_Handler(void)
+{
+    uint32_t now = ++milliseconds;
+    if (now - last_kick_ms > WATCHDOG_TIMEOUT_MS) {
+        /* The main loop is stuck: latch the fault here; the FAULT frame follows if the loop recovers. */
+        rip_controller_raise(&app.controller, RIP_FAULT_WATCHDOG);
+    }
+}
+
+uint32_t hal_time_us(void)
+{
+    uint32_t ms, ticks;
+    do {
+        ms = milliseconds;
+        ticks = SYST_CVR;
+    } while (ms != milliseconds);
+    return ms * 1000u + (TICKS_PER_MS - 1u - ticks) / (TICKS_PER_MS / 1000u);
+}
+
+void hal_uart_write(const uint8_t *data, size_t length)
+{
+    for (size_t i = 0; i < length; ++i) {
+        while (UART0_STATE & 1u) {
+        }
+        UART0_DATA = data[i];
+    }
+}
+
+void hal_motor_apply(rip_pwm pwm)
+{
+    /* No motor: the applied action travels in the ACTION frame. */
+    (void)pwm;
+}
+
+int32_t hal_encoder_arm(void) { return 0; }
+int32_t hal_encoder_pendulum(void) { return 0; }
+void hal_watchdog_kick(void) { last_kick_ms = milliseconds; }
+
+int main(void)
+{
+    UART0_BAUDDIV = 16u; /* QEMU ignores the rate but needs a legal divider (>= 16) */
+    UART0_CTRL = 3u;
+    SYST_RVR = TICKS_PER_MS - 1u;
+    SYST_CVR = 0;
+    SYST_CSR = 7u; /* processor clock, interrupt, enable */
+    const rip_app_config config = {
+        .board = RIP_BOARD_QEMU,
+        .mode = RIP_MODE_HIL,
+        .link_timeout_us = LINK_TIMEOUT_US,
+        .supply_voltage = RIP_MAX_VOLTAGE_V,
+        .pwm_max_compare = PWM_MAX_COMPARE,
+        .boot_faults = 0,
+    };
+    rip_app_init(&app, &config);
+    rip_app_send_ready(&app);
+    for (;;) {
+        while (UART0_STATE & 2u) {
+            rip_app_receive_byte(&app, (uint8_t)UART0_DATA);
+        }
+        rip_app_poll(&app);
+        hal_watchdog_kick();
+    }
+}

@@ -1,0 +1,9 @@
+/* QEMU mps2-an386: ZBT SSRAM1 at 0 holds code (QEMU loads the ELF there), SSRAM2/3 at 0x20000000 data. */
+MEMORY
+{
+    FLASH (rx) : ORIGIN = 0x00000000, LENGTH = 4M
+    RAM (rwx) : ORIGIN = 0x20000000, LENGTH = 4M
+}
+STACK_SIZE = DEFINED(STACK_SIZE) ? STACK_SIZE : 0x800;
+HEAP_SIZE = DEFINED(HEAP_SIZE) ? HEAP_SIZE : 0;
+INCLUDE cortex_m4.ld

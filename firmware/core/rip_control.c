@@ -1,0 +1,145 @@
+#include "rip_control.h"
+
+#include <math.h>
+
+#include "rip_policy.h"
+#include "rip_trace.h"
+
+float rip_angle_from_count(int32_t count)
+{
+    /* The simulator's encoder: angle = floor(angle / resolution) * resolution, in float32. */
+    return (float)count * RIP_RESOLUTION_RAD;
+}
+
+void rip_filter_reset(rip_velocity_filter *filter)
+{
+    filter->previous_angle[0] = filter->previous_angle[1] = 0.0f;
+    filter->velocity[0] = filter->velocity[1] = 0.0f;
+    filter->primed = false;
+}
+
+void rip_filter_update(rip_velocity_filter *filter, const float angle[2])
+{
+    for (int axis = 0; axis < 2; ++axis) {
+        if (filter->primed) {
+            /* Same operation order as SensorModel.estimate_velocities, so float32 results match. */
+            float difference = (angle[axis] - filter->previous_angle[axis]) / RIP_PERIOD_S;
+            filter->velocity[axis] = RIP_VELOCITY_FILTER_A * filter->velocity[axis] + RIP_VELOCITY_FILTER_B * difference;
+        } else {
+            filter->velocity[axis] = 0.0f;
+        }
+        filter->previous_angle[axis] = angle[axis];
+    }
+    filter->primed = true;
+}
+
+void rip_build_observation(const float angle[2], const float velocity[2], float previous_action,
+                           float observation[RIP_OBSERVATION_DIM])
+{
+    observation[0] = sinf(angle[0]);
+    observation[1] = cosf(angle[0]);
+    observation[2] = velocity[0];
+    observation[3] = sinf(angle[1]);
+    observation[4] = cosf(angle[1]);
+    observation[5] = velocity[1];
+    observation[6] = previous_action;
+}
+
+float rip_clamp_action(float action)
+{
+    if (action > 1.0f) {
+        return 1.0f;
+    }
+    if (action < -1.0f) {
+        return -1.0f;
+    }
+    return action;
+}
+
+rip_pwm rip_pwm_from_voltage(float voltage, float supply_voltage, uint16_t max_compare)
+{
+    rip_pwm pwm = {0, 0};
+    if (!(voltage == voltage) || !(supply_voltage > 0.0f)) {
+        return pwm;
+    }
+    if (voltage > RIP_MAX_VOLTAGE_V) {
+        voltage = RIP_MAX_VOLTAGE_V;
+    } else if (voltage < -RIP_MAX_VOLTAGE_V) {
+        voltage = -RIP_MAX_VOLTAGE_V;
+    }
+    float duty = fabsf(voltage) / supply_voltage;
+    if (duty > 1.0f) {
+        duty = 1.0f;
+    }
+    pwm.compare = (uint16_t)(duty * (float)max_compare + 0.5f);
+    pwm.direction = pwm.compare == 0 ? 0 : (voltage > 0.0f ? 1 : -1);
+    return pwm;
+}
+
+void rip_controller_init(rip_controller *controller)
+{
+    controller->state = RIP_STATE_IDLE;
+    controller->faults = 0;
+    controller->previous_action = 0.0f;
+    rip_filter_reset(&controller->filter);
+}
+
+bool rip_controller_command(rip_controller *controller, rip_command command)
+{
+    switch (command) {
+    case RIP_COMMAND_ARM:
+        if (controller->state != RIP_STATE_IDLE) {
+            return controller->state == RIP_STATE_RUN;
+        }
+        /* An episode starts like the simulator's: estimator at rest, no previous action. */
+        rip_filter_reset(&controller->filter);
+        controller->previous_action = 0.0f;
+        controller->state = RIP_STATE_RUN;
+        return true;
+    case RIP_COMMAND_DISARM:
+        if (controller->state == RIP_STATE_RUN) {
+            controller->state = RIP_STATE_IDLE;
+        }
+        return controller->state == RIP_STATE_IDLE;
+    case RIP_COMMAND_RESET:
+        rip_controller_init(controller);
+        return true;
+    default:
+        return false;
+    }
+}
+
+uint8_t rip_controller_raise(rip_controller *controller, uint8_t faults)
+{
+    uint8_t fresh = (uint8_t)(faults & ~controller->faults);
+    if (faults) {
+        controller->faults |= faults;
+        controller->state = RIP_STATE_FAULT;
+    }
+    return fresh;
+}
+
+void rip_controller_step(rip_controller *controller, int32_t arm_count, int32_t pendulum_count,
+                         rip_step_output *out)
+{
+    float angle[2] = {rip_angle_from_count(arm_count), rip_angle_from_count(pendulum_count)};
+    rip_filter_update(&controller->filter, angle);
+    rip_build_observation(angle, controller->filter.velocity, controller->previous_action, out->observation);
+    out->new_faults = 0;
+    out->action = 0.0f;
+    if (controller->state == RIP_STATE_RUN && fabsf(angle[0]) > RIP_ARM_LIMIT_RAD) {
+        out->new_faults |= rip_controller_raise(controller, RIP_FAULT_ARM_LIMIT);
+    }
+    if (controller->state == RIP_STATE_RUN) {
+        rip_trace_policy_begin();
+        float action = rip_policy_act(out->observation);
+        rip_trace_policy_end();
+        if (isfinite(action)) {
+            out->action = rip_clamp_action(action);
+        } else {
+            out->new_faults |= rip_controller_raise(controller, RIP_FAULT_POLICY);
+        }
+    }
+    controller->previous_action = out->action;
+    out->voltage = out->action * RIP_MAX_VOLTAGE_V;
+}

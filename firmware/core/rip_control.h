@@ -1,0 +1,86 @@
+/* The control core: encoder counts -> eq. 16 observation -> policy -> safety -> signed PWM.
+ * Portable C99, no heap, no board dependencies. Plant and sensor constants come from the generated
+ * rip_constants.h (python -m rip_torchrl.hil.constants), never typed here. */
+#ifndef RIP_CONTROL_H
+#define RIP_CONTROL_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "rip_constants.h"
+
+#define RIP_OBSERVATION_DIM 7
+
+typedef enum { RIP_STATE_IDLE = 0, RIP_STATE_RUN = 1, RIP_STATE_FAULT = 2 } rip_state;
+
+/* Fault bits, latched in the FAULT state until a RESET command. */
+enum {
+    RIP_FAULT_ARM_LIMIT = 1u << 0, /* |arm angle| beyond the hardware travel arm.limit */
+    RIP_FAULT_DEADLINE = 1u << 1,  /* a control step did not finish within the period */
+    RIP_FAULT_WATCHDOG = 1u << 2,  /* the main loop stopped (watchdog expired or reset by it) */
+    RIP_FAULT_LINK_LOSS = 1u << 3, /* the host (plant in HIL, or supervisor) went silent */
+    RIP_FAULT_POLICY = 1u << 4     /* the policy returned a non-finite action */
+};
+
+typedef enum {
+    RIP_COMMAND_ARM = 1,       /* IDLE -> RUN; refused in FAULT */
+    RIP_COMMAND_DISARM = 2,    /* RUN -> IDLE */
+    RIP_COMMAND_RESET = 3,     /* any -> IDLE, clears the latched faults */
+    RIP_COMMAND_MODE = 4,      /* argument: rip_mode; only outside RUN */
+    RIP_COMMAND_PING = 5,      /* keeps a supervised link alive */
+    RIP_COMMAND_TELEMETRY = 6  /* argument: send telemetry every n-th step, 0 = off */
+} rip_command;
+
+typedef enum {
+    RIP_MODE_LOCAL = 0,      /* board encoders, no link supervision */
+    RIP_MODE_SUPERVISED = 1, /* board encoders, FAULT when the host is silent for the link timeout */
+    RIP_MODE_HIL = 2         /* encoder counts arrive in SENSOR frames; the host is the plant */
+} rip_mode;
+
+/* Filtered finite difference, the same filter as rip_torchrl.plant.sensors.SensorModel:
+ * v_k = a v_{k-1} + (1 - a) (angle_k - angle_{k-1}) / Ts, starting at rest on the first sample. */
+typedef struct {
+    float previous_angle[2];
+    float velocity[2];
+    bool primed;
+} rip_velocity_filter;
+
+typedef struct {
+    uint16_t compare;  /* timer compare value, 0..max_compare */
+    int8_t direction;  /* +1 toward +theta, -1 toward -theta, 0 coasting (motor off) */
+} rip_pwm;
+
+typedef struct {
+    rip_state state;
+    uint8_t faults;
+    float previous_action;
+    rip_velocity_filter filter;
+} rip_controller;
+
+typedef struct {
+    float observation[RIP_OBSERVATION_DIM];
+    float action;   /* applied normalized action in [-1, 1], 0 outside RUN */
+    float voltage;  /* applied voltage (V) */
+    uint8_t new_faults;
+} rip_step_output;
+
+float rip_angle_from_count(int32_t count);
+void rip_filter_reset(rip_velocity_filter *filter);
+void rip_filter_update(rip_velocity_filter *filter, const float angle[2]);
+void rip_build_observation(const float angle[2], const float velocity[2], float previous_action,
+                           float observation[RIP_OBSERVATION_DIM]);
+/* Clamp to [-1, 1]; the caller handles NaN. */
+float rip_clamp_action(float action);
+/* Voltage (V, clamped to +-max_voltage) -> compare value over a supply of supply_voltage (V). */
+rip_pwm rip_pwm_from_voltage(float voltage, float supply_voltage, uint16_t max_compare);
+
+void rip_controller_init(rip_controller *controller);
+/* Apply a command (not MODE/PING/TELEMETRY, which the app handles). Returns true if accepted. */
+bool rip_controller_command(rip_controller *controller, rip_command command);
+/* Latch faults: state FAULT, motor off. Returns the bits that were not latched before. */
+uint8_t rip_controller_raise(rip_controller *controller, uint8_t faults);
+/* One control period from raw encoder counts. */
+void rip_controller_step(rip_controller *controller, int32_t arm_count, int32_t pendulum_count,
+                         rip_step_output *out);
+
+#endif

@@ -1,0 +1,421 @@
+/* Unit tests of the portable core: protocol, observation, velocity filter, clamp/PWM, state machine and the
+ * application's frame handling. Built for the host (gcc) and for QEMU (arm-none-eabi-gcc, semihosting). */
+#include <stdint.h>
+#include <string.h>
+
+#include "board.h"
+#include "rip_app.h"
+#include "rip_control.h"
+#include "rip_policy.h"
+#include "rip_protocol.h"
+#include "unit.h"
+
+int unit_failures;
+int unit_checks;
+
+typedef struct {
+    uint8_t type;
+    uint8_t body[RIP_MAX_PAYLOAD];
+    size_t length;
+} frame;
+
+/* The frames the firmware wrote to the host board's UART since the last reset of the board. */
+static int sent_frames(frame *frames, int capacity)
+{
+    rip_frame_decoder decoder;
+    rip_decoder_init(&decoder);
+    int count = 0;
+    for (size_t i = 0; i < host_uart_length && count < capacity; ++i) {
+        if (rip_decoder_feed(&decoder, host_uart_out[i])) {
+            frames[count].type = decoder.type;
+            memcpy(frames[count].body, decoder.body, decoder.body_length);
+            frames[count].length = decoder.body_length;
+            count++;
+        }
+    }
+    return count;
+}
+
+static int feed_wire(rip_frame_decoder *decoder, const uint8_t *wire, size_t length)
+{
+    int accepted = 0;
+    for (size_t i = 0; i < length; ++i) {
+        accepted += rip_decoder_feed(decoder, wire[i]);
+    }
+    return accepted;
+}
+
+static void test_crc16_check_value(void)
+{
+    /* The catalogue check value of CRC-16/CCITT-FALSE. */
+    CHECK_INT(rip_crc16((const uint8_t *)"123456789", 9), 0x29B1);
+}
+
+static void test_cobs_known_encodings(void)
+{
+    uint8_t out[16];
+    const uint8_t zero[] = {0x00};
+    CHECK_INT(rip_cobs_encode(zero, 1, out), 2);
+    CHECK(out[0] == 0x01 && out[1] == 0x01);
+    const uint8_t mixed[] = {0x11, 0x22, 0x00, 0x33};
+    CHECK_INT(rip_cobs_encode(mixed, 4, out), 5);
+    const uint8_t expected[] = {0x03, 0x11, 0x22, 0x02, 0x33};
+    CHECK(memcmp(out, expected, 5) == 0);
+    uint8_t decoded[16];
+    CHECK_INT(rip_cobs_decode(expected, 5, decoded, sizeof(decoded)), 4);
+    CHECK(memcmp(decoded, mixed, 4) == 0);
+    const uint8_t bad_length[] = {0x05, 0x11};
+    CHECK_INT(rip_cobs_decode(bad_length, 2, decoded, sizeof(decoded)), 0);
+}
+
+static void test_every_message_type_round_trips(void)
+{
+    const uint8_t types[] = {RIP_MSG_READY, RIP_MSG_SENSOR, RIP_MSG_ACTION, RIP_MSG_TELEMETRY,
+                             RIP_MSG_COMMAND, RIP_MSG_STATUS, RIP_MSG_FAULT};
+    for (size_t t = 0; t < sizeof(types); ++t) {
+        uint8_t body[RIP_MAX_BODY];
+        size_t length = rip_body_size(types[t]);
+        for (size_t i = 0; i < length; ++i) {
+            body[i] = (uint8_t)(i * 37u + t); /* includes zeros, which COBS must carry */
+        }
+        uint8_t wire[RIP_MAX_WIRE];
+        size_t wire_length = rip_frame_encode(types[t], body, length, wire);
+        CHECK(wire_length > length + RIP_FRAME_OVERHEAD);
+        CHECK(memchr(wire, 0, wire_length - 1) == NULL);
+        rip_frame_decoder decoder;
+        rip_decoder_init(&decoder);
+        CHECK_INT(feed_wire(&decoder, wire, wire_length), 1);
+        CHECK_INT(decoder.type, types[t]);
+        CHECK_INT(decoder.body_length, length);
+        CHECK(memcmp(decoder.body, body, length) == 0);
+    }
+    uint8_t value[4];
+    rip_put_f32(value, -1.5f);
+    CHECK(rip_get_f32(value) == -1.5f);
+    rip_put_u32(value, 0xA1B2C3D4u);
+    CHECK(value[0] == 0xD4 && value[3] == 0xA1);
+}
+
+static void test_bad_frames_are_dropped_and_counted(void)
+{
+    rip_frame_decoder decoder;
+    rip_decoder_init(&decoder);
+    uint8_t body[RIP_SENSOR_BODY] = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12};
+    uint8_t wire[RIP_MAX_WIRE];
+    size_t length = rip_frame_encode(RIP_MSG_SENSOR, body, sizeof(body), wire);
+
+    uint8_t corrupt[RIP_MAX_WIRE];
+    memcpy(corrupt, wire, length);
+    corrupt[4] ^= 0x40;
+    CHECK_INT(feed_wire(&decoder, corrupt, length), 0);
+    CHECK_INT(decoder.counters.crc_errors, 1);
+
+    uint8_t truncated[RIP_MAX_WIRE];
+    memcpy(truncated, wire, 3);
+    truncated[3] = 0;
+    CHECK_INT(feed_wire(&decoder, truncated, 4), 0);
+    CHECK_INT(decoder.counters.truncated + decoder.counters.crc_errors, 2);
+
+    for (int i = 0; i < 200; ++i) {
+        CHECK_INT(rip_decoder_feed(&decoder, 0x55), 0);
+    }
+    CHECK_INT(rip_decoder_feed(&decoder, 0), 0);
+    CHECK_INT(decoder.counters.oversized, 1);
+
+    uint8_t unknown_wire[RIP_MAX_WIRE];
+    size_t unknown_length = rip_frame_encode(0x7E, body, 4, unknown_wire);
+    CHECK_INT(feed_wire(&decoder, unknown_wire, unknown_length), 0);
+    CHECK_INT(decoder.counters.unknown, 1);
+
+    /* A known type with a body of the wrong size but a valid CRC is a truncated frame. */
+    uint32_t truncated_before = decoder.counters.truncated;
+    size_t short_length = rip_frame_encode(RIP_MSG_SENSOR, body, 8, unknown_wire);
+    CHECK_INT(feed_wire(&decoder, unknown_wire, short_length), 0);
+    CHECK_INT(decoder.counters.truncated, truncated_before + 1);
+
+    /* After all that garbage the next good frame is accepted. */
+    CHECK_INT(feed_wire(&decoder, wire, length), 1);
+    CHECK_INT(decoder.counters.frames_ok, 1);
+}
+
+static void test_angle_from_count_is_the_encoder_quantum(void)
+{
+    CHECK_NEAR(rip_angle_from_count((int32_t)RIP_COUNTS_PER_REVOLUTION / 2), 3.14159265, 1e-6);
+    CHECK_NEAR(rip_angle_from_count(-1), -RIP_RESOLUTION_RAD, 0.0);
+    CHECK_NEAR(rip_angle_from_count(0), 0.0, 0.0);
+}
+
+static void test_velocity_filter_starts_at_rest_and_tracks_a_ramp(void)
+{
+    rip_velocity_filter filter;
+    rip_filter_reset(&filter);
+    float angle[2] = {0.3f, 3.0f};
+    rip_filter_update(&filter, angle);
+    CHECK(filter.velocity[0] == 0.0f && filter.velocity[1] == 0.0f);
+    const float rate = 2.0f; /* rad/s */
+    float expected = 0.0f;
+    for (int k = 1; k <= 200; ++k) {
+        angle[0] += rate * RIP_PERIOD_S;
+        angle[1] -= rate * RIP_PERIOD_S;
+        rip_filter_update(&filter, angle);
+        if (k == 1) {
+            expected = RIP_VELOCITY_FILTER_B * rate;
+            CHECK_NEAR(filter.velocity[0], expected, 1e-4);
+        }
+    }
+    CHECK_NEAR(filter.velocity[0], rate, 1e-3);
+    CHECK_NEAR(filter.velocity[1], -rate, 1e-3);
+}
+
+static void test_observation_is_equation_16(void)
+{
+    const float angle[2] = {0.5f, 3.14159265f};
+    const float velocity[2] = {1.25f, -2.5f};
+    float observation[RIP_OBSERVATION_DIM];
+    rip_build_observation(angle, velocity, 0.75f, observation);
+    CHECK_NEAR(observation[0], sin(0.5), 1e-6);
+    CHECK_NEAR(observation[1], cos(0.5), 1e-6);
+    CHECK_NEAR(observation[2], 1.25, 0.0);
+    CHECK_NEAR(observation[3], 0.0, 1e-6);
+    CHECK_NEAR(observation[4], -1.0, 1e-6);
+    CHECK_NEAR(observation[5], -2.5, 0.0);
+    CHECK_NEAR(observation[6], 0.75, 0.0);
+}
+
+static void test_clamp_and_pwm_mapping(void)
+{
+    CHECK(rip_clamp_action(2.0f) == 1.0f);
+    CHECK(rip_clamp_action(-3.0f) == -1.0f);
+    CHECK(rip_clamp_action(0.25f) == 0.25f);
+    rip_pwm half = rip_pwm_from_voltage(0.5f * RIP_MAX_VOLTAGE_V, RIP_MAX_VOLTAGE_V, 1000);
+    CHECK_INT(half.compare, 500);
+    CHECK_INT(half.direction, 1);
+    rip_pwm beyond = rip_pwm_from_voltage(-10.0f * RIP_MAX_VOLTAGE_V, RIP_MAX_VOLTAGE_V, 1000);
+    CHECK_INT(beyond.compare, 1000);
+    CHECK_INT(beyond.direction, -1);
+    rip_pwm off = rip_pwm_from_voltage(0.0f, RIP_MAX_VOLTAGE_V, 1000);
+    CHECK(off.compare == 0 && off.direction == 0);
+    rip_pwm not_a_number = rip_pwm_from_voltage(NAN, RIP_MAX_VOLTAGE_V, 1000);
+    CHECK(not_a_number.compare == 0 && not_a_number.direction == 0);
+    /* A supply above max_voltage gives a proportionally smaller duty. */
+    rip_pwm high_supply = rip_pwm_from_voltage(RIP_MAX_VOLTAGE_V, 2.0f * RIP_MAX_VOLTAGE_V, 4200);
+    CHECK_INT(high_supply.compare, 2100);
+}
+
+static int32_t count_of(float angle) { return (int32_t)floorf(angle / RIP_RESOLUTION_RAD); }
+
+static void test_state_machine(void)
+{
+    rip_controller controller;
+    rip_controller_init(&controller);
+    CHECK_INT(controller.state, RIP_STATE_IDLE);
+    CHECK(rip_controller_command(&controller, RIP_COMMAND_DISARM));
+    CHECK(rip_controller_command(&controller, RIP_COMMAND_ARM));
+    CHECK_INT(controller.state, RIP_STATE_RUN);
+    CHECK_INT(rip_controller_raise(&controller, RIP_FAULT_LINK_LOSS), RIP_FAULT_LINK_LOSS);
+    CHECK_INT(rip_controller_raise(&controller, RIP_FAULT_LINK_LOSS), 0);
+    CHECK_INT(controller.state, RIP_STATE_FAULT);
+    CHECK(!rip_controller_command(&controller, RIP_COMMAND_ARM));
+    CHECK(!rip_controller_command(&controller, RIP_COMMAND_DISARM));
+    CHECK_INT(controller.state, RIP_STATE_FAULT);
+    CHECK(rip_controller_command(&controller, RIP_COMMAND_RESET));
+    CHECK_INT(controller.state, RIP_STATE_IDLE);
+    CHECK_INT(controller.faults, 0);
+    CHECK(!rip_controller_command(&controller, RIP_COMMAND_PING));
+}
+
+static void test_step_acts_only_in_run_and_latches_the_arm_limit(void)
+{
+    rip_controller controller;
+    rip_controller_init(&controller);
+    rip_step_output out;
+    rip_controller_step(&controller, count_of(0.1f), count_of(3.0f), &out);
+    CHECK(out.action == 0.0f && out.voltage == 0.0f);
+
+    rip_controller_command(&controller, RIP_COMMAND_ARM);
+    rip_controller_step(&controller, count_of(0.1f), count_of(3.0f), &out);
+    float expected = rip_clamp_action(rip_policy_act(out.observation));
+    CHECK_NEAR(out.action, expected, 0.0);
+    CHECK_NEAR(out.voltage, expected * RIP_MAX_VOLTAGE_V, 0.0);
+    CHECK_NEAR(out.observation[2], 0.0, 0.0); /* first sample after ARM: estimator at rest */
+    CHECK_NEAR(out.observation[6], 0.0, 0.0);
+    rip_controller_step(&controller, count_of(0.1f), count_of(3.0f), &out);
+    CHECK_NEAR(out.observation[6], expected, 0.0); /* u_prev */
+
+    rip_controller_step(&controller, count_of(RIP_ARM_LIMIT_RAD + 0.01f), count_of(3.0f), &out);
+    CHECK_INT(out.new_faults, RIP_FAULT_ARM_LIMIT);
+    CHECK_INT(controller.state, RIP_STATE_FAULT);
+    CHECK(out.voltage == 0.0f);
+    /* Back inside the travel the fault stays latched and the motor off. */
+    rip_controller_step(&controller, count_of(0.0f), count_of(3.0f), &out);
+    CHECK_INT(controller.state, RIP_STATE_FAULT);
+    CHECK_INT(out.new_faults, 0);
+    CHECK(out.voltage == 0.0f);
+}
+
+static void send_to_app(rip_app *app, uint8_t type, const uint8_t *body, size_t length)
+{
+    uint8_t wire[RIP_MAX_WIRE];
+    size_t wire_length = rip_frame_encode(type, body, length, wire);
+    for (size_t i = 0; i < wire_length; ++i) {
+        rip_app_receive_byte(app, wire[i]);
+    }
+}
+
+static void command(rip_app *app, uint8_t code, uint8_t argument)
+{
+    const uint8_t body[2] = {code, argument};
+    send_to_app(app, RIP_MSG_COMMAND, body, sizeof(body));
+}
+
+static void sample(rip_app *app, uint32_t step, float arm_angle, float pendulum_angle)
+{
+    uint8_t body[RIP_SENSOR_BODY];
+    rip_put_u32(body, step);
+    rip_put_u32(body + 4, (uint32_t)count_of(arm_angle));
+    rip_put_u32(body + 8, (uint32_t)count_of(pendulum_angle));
+    send_to_app(app, RIP_MSG_SENSOR, body, sizeof(body));
+}
+
+static void start_app(rip_app *app)
+{
+    host_board_reset();
+    const rip_app_config config = {RIP_BOARD_HOST, RIP_MODE_HIL, 100000u, RIP_MAX_VOLTAGE_V, 1000u, 0};
+    rip_app_init(app, &config);
+}
+
+static void test_app_ready_command_and_lockstep_action(void)
+{
+    static rip_app app;
+    start_app(&app);
+    rip_app_send_ready(&app);
+    frame frames[8];
+    CHECK_INT(sent_frames(frames, 8), 1);
+    CHECK_INT(frames[0].type, RIP_MSG_READY);
+    CHECK_INT(rip_get_u16(frames[0].body + 8), RIP_COUNTS_PER_REVOLUTION);
+    CHECK_INT(rip_get_u16(frames[0].body + 10), RIP_PERIOD_US);
+    CHECK_INT(rip_get_u32(frames[0].body + 4), RIP_CONFIG_ID);
+
+    host_uart_length = 0;
+    command(&app, RIP_COMMAND_ARM, 0);
+    CHECK_INT(sent_frames(frames, 8), 1);
+    CHECK_INT(frames[0].type, RIP_MSG_STATUS);
+    CHECK_INT(frames[0].body[0], RIP_STATE_RUN);
+    CHECK_INT(frames[0].body[3], 1);
+
+    host_uart_length = 0;
+    sample(&app, 41, 0.2f, 3.0f);
+    CHECK_INT(sent_frames(frames, 8), 1);
+    CHECK_INT(frames[0].type, RIP_MSG_ACTION);
+    CHECK_INT(rip_get_u32(frames[0].body), 41);
+    float action = rip_get_f32(frames[0].body + 4);
+    CHECK(action >= -1.0f && action <= 1.0f);
+    CHECK_NEAR(rip_get_f32(frames[0].body + 8), action * RIP_MAX_VOLTAGE_V, 0.0);
+    CHECK_INT((int16_t)rip_get_u16(frames[0].body + 12), host_motor.direction * (int32_t)host_motor.compare);
+
+    host_uart_length = 0;
+    command(&app, RIP_COMMAND_MODE, RIP_MODE_LOCAL);
+    CHECK_INT(sent_frames(frames, 8), 1);
+    CHECK_INT(frames[0].body[3], 0); /* no mode change while running */
+}
+
+static void test_app_faults_on_deadline_and_link_loss(void)
+{
+    static rip_app app;
+    frame frames[8];
+    start_app(&app);
+    command(&app, RIP_COMMAND_ARM, 0);
+    host_uart_length = 0;
+    host_clock_step_us = RIP_PERIOD_US + 1u; /* the step "takes" just over one period */
+    sample(&app, 0, 0.0f, 3.0f);
+    host_clock_step_us = 0;
+    int count = sent_frames(frames, 8);
+    CHECK_INT(count, 2);
+    CHECK_INT(frames[0].type, RIP_MSG_ACTION);
+    CHECK_NEAR(rip_get_f32(frames[0].body + 8), 0.0, 0.0);
+    CHECK_INT(frames[0].body[14], RIP_STATE_FAULT);
+    CHECK_INT(frames[1].type, RIP_MSG_FAULT);
+    CHECK_INT(frames[1].body[0], RIP_FAULT_DEADLINE);
+    CHECK(host_motor.compare == 0);
+
+    start_app(&app);
+    command(&app, RIP_COMMAND_ARM, 0);
+    sample(&app, 0, 0.0f, 3.0f);
+    host_uart_length = 0;
+    host_clock_us += 50000u;
+    rip_app_poll(&app);
+    CHECK_INT(sent_frames(frames, 8), 0);
+    host_clock_us += 60000u;
+    rip_app_poll(&app);
+    CHECK_INT(sent_frames(frames, 8), 1);
+    CHECK_INT(frames[0].type, RIP_MSG_FAULT);
+    CHECK_INT(frames[0].body[0], RIP_FAULT_LINK_LOSS);
+    CHECK_INT(app.controller.state, RIP_STATE_FAULT);
+    CHECK(host_motor.compare == 0);
+    /* Latched: ARM is refused until RESET. */
+    host_uart_length = 0;
+    command(&app, RIP_COMMAND_ARM, 0);
+    command(&app, RIP_COMMAND_RESET, 0);
+    command(&app, RIP_COMMAND_ARM, 0);
+    CHECK_INT(sent_frames(frames, 8), 3);
+    CHECK_INT(frames[0].body[3], 0);
+    CHECK_INT(frames[1].body[0], RIP_STATE_IDLE);
+    CHECK_INT(frames[2].body[0], RIP_STATE_RUN);
+}
+
+static void test_app_boots_into_fault_after_a_watchdog_reset(void)
+{
+    static rip_app app;
+    host_board_reset();
+    const rip_app_config config = {RIP_BOARD_HOST, RIP_MODE_LOCAL, 0, RIP_MAX_VOLTAGE_V, 1000u, RIP_FAULT_WATCHDOG};
+    rip_app_init(&app, &config);
+    CHECK_INT(app.controller.state, RIP_STATE_FAULT);
+    CHECK_INT(app.controller.faults, RIP_FAULT_WATCHDOG);
+    rip_app_control_step(&app, 0, 0);
+    CHECK(host_motor.compare == 0);
+}
+
+static void test_app_telemetry_rate_and_counters(void)
+{
+    static rip_app app;
+    frame frames[16];
+    start_app(&app);
+    command(&app, RIP_COMMAND_TELEMETRY, 2);
+    uint8_t garbage[5] = {0x03, 0x01, 0x02, 0x09, 0x00};
+    for (size_t i = 0; i < sizeof(garbage); ++i) {
+        rip_app_receive_byte(&app, garbage[i]);
+    }
+    host_uart_length = 0;
+    for (uint32_t step = 0; step < 4; ++step) {
+        sample(&app, step, 0.0f, 3.0f);
+    }
+    int count = sent_frames(frames, 16);
+    int telemetry = 0;
+    for (int i = 0; i < count; ++i) {
+        if (frames[i].type == RIP_MSG_TELEMETRY) {
+            telemetry++;
+            CHECK_INT(rip_get_u16(frames[i].body + 48), 1); /* the garbage frame, counted */
+        }
+    }
+    CHECK_INT(telemetry, 2);
+}
+
+int main(void)
+{
+    RUN(test_crc16_check_value);
+    RUN(test_cobs_known_encodings);
+    RUN(test_every_message_type_round_trips);
+    RUN(test_bad_frames_are_dropped_and_counted);
+    RUN(test_angle_from_count_is_the_encoder_quantum);
+    RUN(test_velocity_filter_starts_at_rest_and_tracks_a_ramp);
+    RUN(test_observation_is_equation_16);
+    RUN(test_clamp_and_pwm_mapping);
+    RUN(test_state_machine);
+    RUN(test_step_acts_only_in_run_and_latches_the_arm_limit);
+    RUN(test_app_ready_command_and_lockstep_action);
+    RUN(test_app_faults_on_deadline_and_link_loss);
+    RUN(test_app_boots_into_fault_after_a_watchdog_reset);
+    RUN(test_app_telemetry_rate_and_counters);
+    printf("core unit tests: %d checks, %d failures\n", unit_checks, unit_failures);
+    return unit_failures;
+}
