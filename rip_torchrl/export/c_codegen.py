@@ -16,6 +16,7 @@ import numpy as np
 from rip_torchrl.envs.transforms import OBSERVATION_KEYS
 from rip_torchrl.export.quantize import (
     ACTION_CODE_MAX,
+    HIDDEN_ZERO_POINT,
     INT8_MAX,
     OUTPUT_CODE_MAX,
     TANH_STEP_BITS,
@@ -27,6 +28,7 @@ HEADER_NAME = "rip_policy.h"
 FLOAT_SOURCE_NAME = "rip_policy_f32.c"
 INT8_SOURCE_NAME = "rip_policy_q8.c"
 VALUES_PER_LINE = 8
+OUTPUT_BLOCK = 4  # outputs per pass over the inputs: each loaded input feeds four multiply-adds
 
 
 @dataclass(frozen=True)
@@ -98,8 +100,53 @@ def _int_literal(value: int) -> str:
     return str(int(value))
 
 
+def block_size(out_features: int) -> int:
+    """Outputs computed together: four accumulators share each input load (one output for odd widths)."""
+    return OUTPUT_BLOCK if out_features % OUTPUT_BLOCK == 0 else 1
+
+
+def blocked_weights(weight: np.ndarray) -> np.ndarray:
+    """[out, in] -> flat [out / B][in][B]: the B weights one input meets are adjacent in flash."""
+    out_features, in_features = weight.shape
+    block = block_size(out_features)
+    return weight.reshape(out_features // block, block, in_features).transpose(0, 2, 1).reshape(-1)
+
+
+def _layer_loop(index: int, shape: tuple[int, int], types: tuple[str, str], source: str, store) -> str:
+    """The loop of one layer over blocks of outputs; `store(k)` is the C that consumes accumulator `a<k>`."""
+    out_features, in_features = shape
+    weight_type, accumulator_type = types
+    block = block_size(out_features)
+    cast = f"({accumulator_type})" if weight_type != accumulator_type else ""
+    accumulators = "".join(
+        f"        {accumulator_type} a{k} = B{index}[o{f' + {k}' if k else ''}];\n" for k in range(block)
+    )
+    products = "".join(f"            a{k} += {cast}w[{k}] * input;\n" for k in range(block))
+    stores = "".join(store(k) for k in range(block))
+    return (
+        f"    for (o = 0; o < {out_features}; o += {block}) {{\n"
+        f"        const {weight_type} *w = &W{index}[o * {in_features}];\n"
+        f"{accumulators}"
+        f"        for (i = 0; i < {in_features}; ++i) {{\n"
+        f"            const {accumulator_type} input = {source}[i];\n"
+        f"{products}"
+        f"            w += {block};\n"
+        f"        }}\n"
+        f"{stores}"
+        f"    }}\n"
+    )
+
+
+def _output_index(k: int) -> str:
+    return f"o + {k}" if k else "o"
+
+
 def render_float_source(layers: Sequence[DenseLayer], constants: PolicyConstants) -> str:
-    """`rip_policy_f32.c`: float32 weights [out][in] row-major and the ReLU-MLP + tanhf forward pass."""
+    """`rip_policy_f32.c`: float32 weights in output blocks and the ReLU-MLP + tanhf forward pass.
+
+    Each accumulator sums its products in input order, one rounding per multiply and per add (build
+    with -ffp-contract=off to reproduce PyTorch to ~1e-7; contraction to FMA is allowed elsewhere).
+    """
     parts = [
         _banner(constants, "Float32 policy: ReLU MLP with tanh output."),
         f'#include "{HEADER_NAME}"\n',
@@ -108,33 +155,30 @@ def render_float_source(layers: Sequence[DenseLayer], constants: PolicyConstants
     ]
     for index, layer in enumerate(layers):
         out_features, in_features = layer.weight.shape
-        parts.append(f"/* Layer {index}: {in_features} -> {out_features}, weights row-major [out][in]. */\n")
-        parts.append(_array("float", f"W{index}", layer.weight.reshape(-1), _float_literal))
+        block = block_size(out_features)
+        parts.append(
+            f"/* Layer {index}: {in_features} -> {out_features}; weights [{out_features // block}][{in_features}]"
+            f"[{block}]: blocks of {block} outputs, input-major. */\n"
+        )
+        parts.append(_array("float", f"W{index}", blocked_weights(layer.weight), _float_literal))
         parts.append(_array("float", f"B{index}", layer.bias, _float_literal))
         parts.append("\n")
     parts.append("float rip_policy_act(const float obs[RIP_POLICY_OBS_DIM])\n{\n")
-    widths = [layer.weight.shape[0] for layer in layers[:-1]]
-    for index, width in enumerate(widths):
-        parts.append(f"    float h{index}[{width}];\n")
-    parts.append("    float z;\n    int o, i;\n\n")
+    for index, layer in enumerate(layers[:-1]):
+        parts.append(f"    float h{index}[{layer.weight.shape[0]}];\n")
+    parts.append("    float z = 0.0f;\n    int o, i;\n")
     source = "obs"
     for index, layer in enumerate(layers):
-        out_features, in_features = layer.weight.shape
         last = index == len(layers) - 1
-        target = "z" if last else f"h{index}[o]"
-        store = f"        {target} = acc;\n" if last else f"        {target} = acc > 0.0f ? acc : 0.0f;\n"
-        parts.append(
-            f"    for (o = 0; o < {out_features}; ++o) {{\n"
-            f"        const float *row = &W{index}[o * {in_features}];\n"
-            f"        float acc = B{index}[o];\n"
-            f"        for (i = 0; i < {in_features}; ++i) {{\n"
-            f"            acc += row[i] * {source}[i];\n"
-            f"        }}\n"
-            f"{store}"
-            f"    }}\n"
-        )
+
+        def store(k: int, index: int = index, last: bool = last) -> str:
+            if last:
+                return f"        z = a{k};\n"
+            return f"        h{index}[{_output_index(k)}] = a{k} > 0.0f ? a{k} : 0.0f;\n"
+
+        parts.append("\n" + _layer_loop(index, layer.weight.shape, ("float", "float"), source, store))
         source = f"h{index}"
-    parts.append("    return tanhf(z);\n}\n")
+    parts.append("\n    return tanhf(z);\n}\n")
     return "".join(parts)
 
 
@@ -156,15 +200,19 @@ def render_int8_source(model: QuantizedMLP, constants: PolicyConstants) -> str:
     ]
     for index, layer in enumerate(model.layers):
         out_features, in_features = layer.weight.shape
+        block = block_size(out_features)
         parts.append(
-            f"/* Layer {index}: {in_features} -> {out_features}, int8 weights [out][in]; bias with the input zero\n"
-            f" * point ({layer.input_zero_point}) folded in; real ratio = multiplier * 2^(shift - 31). */\n"
+            f"/* Layer {index}: {in_features} -> {out_features}; int8 weights [{out_features // block}][{in_features}]"
+            f"[{block}] (blocks of {block} outputs,\n"
+            f" * input-major); bias with the input zero point ({layer.input_zero_point}) folded in; "
+            "real ratio = multiplier * 2^(shift - 31). */\n"
         )
-        parts.append(_array("int8_t", f"W{index}", layer.weight.reshape(-1), _int_literal))
+        parts.append(_array("int8_t", f"W{index}", blocked_weights(layer.weight), _int_literal))
         parts.append(_array("int32_t", f"B{index}", layer.folded_bias, _int_literal))
         parts.append(_array("int32_t", f"M{index}", layer.multiplier, _int_literal))
         parts.append(_array("int8_t", f"S{index}", layer.shift, _int_literal))
         parts.append("\n")
+    zero = HIDDEN_ZERO_POINT
     parts.append(f"/* Q15 tanh(k / 16), k = 0..{len(model.tanh_table) - 1}. */\n")
     parts.append(_array("int16_t", "TANH_Q15", model.tanh_table, _int_literal))
     parts.append(
@@ -177,14 +225,21 @@ def render_int8_source(model: QuantizedMLP, constants: PolicyConstants) -> str:
         "    return (int32_t)(((product >> (total_shift - 1)) + 1) >> 1);\n"
         "}\n"
         "\n"
+        "/* The int8 code of a ReLU output: requantized, plus the zero point, clamped (the clamp is the ReLU). */\n"
+        "static int8_t hidden_code(int32_t acc, int32_t multiplier, int32_t shift)\n"
+        "{\n"
+        f"    const int32_t code = requantize(acc, multiplier, shift) + ({zero});\n"
+        f"    return (int8_t)(code > {INT8_MAX} ? {INT8_MAX} : (code < {zero} ? {zero} : code));\n"
+        "}\n"
+        "\n"
         "float rip_policy_act(const float obs[RIP_POLICY_OBS_DIM])\n"
         "{\n"
-        "    int8_t x[RIP_POLICY_OBS_DIM];\n"
+        "    int8_t obs_code[RIP_POLICY_OBS_DIM];\n"
     )
     for index, layer in enumerate(model.layers[:-1]):
         parts.append(f"    int8_t h{index}[{layer.weight.shape[0]}];\n")
     parts.append(
-        "    int32_t z, magnitude, index, fraction, value;\n"
+        "    int32_t z = 0, magnitude, index, fraction, value;\n"
         "    int o, i;\n"
         "\n"
         "    for (i = 0; i < RIP_POLICY_OBS_DIM; ++i) {\n"
@@ -193,36 +248,28 @@ def render_int8_source(model: QuantizedMLP, constants: PolicyConstants) -> str:
         "            v = 0.0f; /* NaN */\n"
         "        }\n"
         f"        v = v > {INT8_MAX}.0f ? {INT8_MAX}.0f : (v < -{INT8_MAX}.0f ? -{INT8_MAX}.0f : v);\n"
-        "        x[i] = (int8_t)(int32_t)(v >= 0.0f ? v + 0.5f : v - 0.5f);\n"
+        "        obs_code[i] = (int8_t)(int32_t)(v >= 0.0f ? v + 0.5f : v - 0.5f);\n"
         "    }\n"
     )
-    source = "x"
+    source = "obs_code"
     for index, layer in enumerate(model.layers):
-        out_features, in_features = layer.weight.shape
         last = index == len(model.layers) - 1
-        if last:
-            peak = OUTPUT_CODE_MAX
-            store = (
-                f"        z = requantize(acc, M{index}[o], S{index}[o]);\n"
-                f"        z = z > {peak} ? {peak} : (z < -{peak} ? -{peak} : z);\n"
+        if not last and layer.output_zero_point != HIDDEN_ZERO_POINT:
+            raise ValueError(
+                f"layer {index}: hidden zero point {layer.output_zero_point}, expected {HIDDEN_ZERO_POINT}"
             )
-        else:
-            low, high = layer.output_zero_point, INT8_MAX
-            store = (
-                f"        int32_t q = requantize(acc, M{index}[o], S{index}[o]) + ({low});\n"
-                f"        h{index}[o] = (int8_t)(q > {high} ? {high} : (q < {low} ? {low} : q));\n"
-            )
-        parts.append(
-            "\n"
-            f"    for (o = 0; o < {out_features}; ++o) {{\n"
-            f"        const int8_t *row = &W{index}[o * {in_features}];\n"
-            f"        int32_t acc = B{index}[o];\n"
-            f"        for (i = 0; i < {in_features}; ++i) {{\n"
-            f"            acc += (int32_t)row[i] * (int32_t){source}[i];\n"
-            f"        }}\n"
-            f"{store}"
-            f"    }}\n"
-        )
+
+        def store(k: int, index: int = index, last: bool = last) -> str:
+            if last:
+                peak = OUTPUT_CODE_MAX
+                return (
+                    f"        z = requantize(a{k}, M{index}[{_output_index(k)}], S{index}[{_output_index(k)}]);\n"
+                    f"        z = z > {peak} ? {peak} : (z < -{peak} ? -{peak} : z);\n"
+                )
+            at = _output_index(k)
+            return f"        h{index}[{at}] = hidden_code(a{k}, M{index}[{at}], S{index}[{at}]);\n"
+
+        parts.append("\n" + _layer_loop(index, layer.weight.shape, ("int8_t", "int32_t"), source, store))
         source = f"h{index}"
     step_bits, step_mask, half_step = TANH_STEP_BITS, (1 << TANH_STEP_BITS) - 1, 1 << (TANH_STEP_BITS - 1)
     parts.append(

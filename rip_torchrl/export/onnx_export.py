@@ -23,9 +23,10 @@ def export_float_onnx(network: nn.Module, opset: int, metadata: dict[str, str]) 
         raise ValueError(f"opset = {opset}: must be >= {MIN_OPSET}")
     network = network.eval()
     example = torch.zeros(2, OBSERVATION_DIM)
-    exporter_log = logging.getLogger("torch.onnx")
-    level = exporter_log.level
-    exporter_log.setLevel(logging.ERROR)
+    exporter_logs = [logging.getLogger(name) for name in ("torch.onnx", "onnxscript", "onnx_ir")]
+    levels = [log.level for log in exporter_logs]
+    for log in exporter_logs:
+        log.setLevel(logging.ERROR)
     # The exporter reports optional torchvision ops, pytree internals and its optimizer passes, none of which
     # concern this graph; onnx.checker below is the check that counts.
     try:
@@ -44,7 +45,8 @@ def export_float_onnx(network: nn.Module, opset: int, metadata: dict[str, str]) 
                 verbose=False,
             )
     finally:
-        exporter_log.setLevel(level)
+        for log, level in zip(exporter_logs, levels, strict=True):
+            log.setLevel(level)
     proto = program.model_proto
     helper.set_model_props(proto, metadata)
     onnx.checker.check_model(proto, full_check=True)
