@@ -30,7 +30,7 @@ from rip_torchrl.evaluation.metrics import aggregate
 from rip_torchrl.evaluation.policies import PolicyError, load_policy
 from rip_torchrl.evaluation.report import format_table, metrics_payload
 from rip_torchrl.evaluation.rollout import Trajectories, run_episodes
-from rip_torchrl.plant.params import PlantConfigError
+from rip_torchrl.plant.params import PlantConfigError, PlantParams
 
 
 @dataclass(frozen=True)
@@ -60,9 +60,7 @@ class EvalConfig:
     @classmethod
     def from_config(cls, cfg: DictConfig) -> EvalConfig:
         top = {key: cfg[key] for key in ("policy", "path", "episodes", "seed", "threads", "arm_travel")}
-        return cls(
-            **vars(build_dataclass(cls, top, "eval")) | {"plots": build_dataclass(PlotConfig, cfg.plots, "plots")}
-        )
+        return build_dataclass(cls, {**top, "plots": build_dataclass(PlotConfig, cfg.plots, "plots")}, "eval")
 
 
 def compose_eval_config(overrides: Sequence[str] = ()) -> DictConfig:
@@ -118,7 +116,9 @@ def evaluate(cfg: DictConfig, out_dir: Path) -> dict:
     return summary
 
 
-def _plot(settings: EvalConfig, trajectories: Trajectories, swing_up_time: torch.Tensor, plant, out_dir: Path) -> None:
+def _plot(
+    settings: EvalConfig, trajectories: Trajectories, swing_up_time: torch.Tensor, plant: PlantParams, out_dir: Path
+) -> None:
     highlight = median_episode(swing_up_time)
     if settings.plots.trajectories:
         plots.plot_trajectories(trajectories, out_dir / "trajectories.png", highlight, settings.plots.max_episodes)

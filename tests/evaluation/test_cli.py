@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 
 import pytest
 from PIL import Image
 
+from rip_torchrl.config import ConfigError
 from rip_torchrl.evaluation.cli import compose_eval_config, evaluate
 from rip_torchrl.evaluation.policies import PolicyError
 from tests.evaluation.conftest import run_eval
@@ -99,3 +101,19 @@ def test_robustness_sweep_writes_csv_and_heatmap(tmp_path):
 def test_unknown_policy_kind_is_a_clear_error(tmp_path):
     with pytest.raises(PolicyError, match="policy = 'lqr': expected one of checkpoint, onnx, int8, c, baseline"):
         evaluate(compose_eval_config(["policy=lqr", "episodes=1"]), tmp_path)
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("episodes=three", "eval.episodes = 'three': expected int, got str"),
+        ("episodes=0", "episodes = 0: must be >= 1"),
+        ("plots.max_episodes=many", "plots.max_episodes = 'many': expected int"),
+        ("sweep.parameters=[pendulum.mas]", "sweep: parameters: unknown key(s) pendulum.mas"),
+        ("sweep.perturbations=[-1.0]", "perturbations: -1.0 would make a parameter <= 0"),
+    ],
+)
+def test_config_mistakes_are_clear_errors(tmp_path, override, message):
+    overrides = ["sweep=robustness", override] if override.startswith("sweep.") else [override]
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        evaluate(compose_eval_config(overrides), tmp_path)
