@@ -24,6 +24,7 @@ train:                     # Table II: max 1000 episodes, window 10, stop at mea
   eval_episodes: 20        # deterministic evaluation episodes (seeded resets)
   checkpoint_every_frames: 10000
   threads: 1               # torch intra-op threads
+  compile_update: true     # torch.compile the gradient step (~2.5x faster; ~30 s compile at start)
 
 hydra:
   launcher:

@@ -14,6 +14,7 @@ import math
 import signal
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,6 +23,7 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
+from torch import Tensor
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import ExplorationType, RewardSum, TransformedEnv, set_exploration_type
@@ -199,9 +201,10 @@ def train(cfg: DictConfig) -> str:
     next_eval = progress.frames + settings.train.eval_every_frames
     next_checkpoint = progress.frames + settings.train.checkpoint_every_frames
     next_log = progress.frames + settings.logger.log_every_frames
-    losses: dict[str, float] = {}
+    losses: dict[str, Tensor] = {}
     reason = ""
-    critic_keys = critic_loss_keys(settings.algo)
+    update = make_update(loss, actor_optimizer, critic_optimizer, critic_loss_keys(settings.algo),
+                         settings.optim.grad_clip, settings.train.compile_update)  # fmt: skip
     for batch in collector:
         batch = batch.reshape(-1)
         progress.frames += batch.numel()
@@ -213,8 +216,11 @@ def train(cfg: DictConfig) -> str:
 
         if progress.frames >= settings.collector.init_random_frames:
             for _ in range(round(batch.numel() * settings.collector.updates_per_frame)):
-                losses = update(loss, buffer.sample(), critic_keys, actor_optimizer, critic_optimizer,
-                                target_updater, settings, progress)  # fmt: skip
+                progress.updates += 1
+                update_actor = progress.updates % settings.algo.policy_delay == 0
+                losses = update(buffer.sample(), update_actor)
+                if update_actor:
+                    target_updater.step()
 
         window_mean = progress.window_mean(settings.train.window)
         if progress.frames >= next_eval:
@@ -229,7 +235,7 @@ def train(cfg: DictConfig) -> str:
         if progress.frames >= next_log:
             next_log += settings.logger.log_every_frames
             for name, value in losses.items():
-                logger.log_scalar(f"train/{name}", value, step=progress.frames)
+                logger.log_scalar(f"train/{name}", value.item(), step=progress.frames)
             if new_returns:
                 logger.log_scalar("train/episode_return", sum(new_returns) / len(new_returns), step=progress.frames)
             logger.log_scalar("train/window_mean_return", max(window_mean, -1e9), step=progress.frames)
@@ -264,29 +270,36 @@ def train(cfg: DictConfig) -> str:
     return reason
 
 
-def update(loss, sample: TensorDictBase, critic_keys, actor_optimizer, critic_optimizer, target_updater,
-           settings: Settings, progress: Progress) -> dict[str, float]:  # fmt: skip
-    """One critic step, and every `policy_delay` updates one actor step and a soft target update."""
-    loss_values = loss(sample)
-    progress.updates += 1
-    update_actor = progress.updates % settings.algo.policy_delay == 0
-    # TorchRL's losses detach the critic inside the actor loss and the actor
-    # inside the critic target, so one backward pass gives each network its own
-    # gradient; stepping before the second backward would invalidate the graph.
-    total = sum(loss_values[key] for key in critic_keys)
-    if update_actor:
-        total = total + loss_values["loss_actor"]
-    critic_optimizer.zero_grad(set_to_none=True)
-    actor_optimizer.zero_grad(set_to_none=True)
-    total.backward()
-    for optimizer, step in ((critic_optimizer, True), (actor_optimizer, update_actor)):
-        if step:
-            params = [p for group in optimizer.param_groups for p in group["params"]]
-            torch.nn.utils.clip_grad_norm_(params, settings.optim.grad_clip)
-            optimizer.step()
-    if update_actor:
-        target_updater.step()
-    return {key: loss_values[key].item() for key in ("loss_actor", *critic_keys)}
+def make_update(loss, actor_optimizer, critic_optimizer, critic_keys: tuple[str, ...], grad_clip: float,
+                compile_update: bool) -> Callable[[TensorDictBase, bool], dict[str, Tensor]]:  # fmt: skip
+    """`update(sample, update_actor)`: one critic step, and with `update_actor` one actor step too.
+
+    TorchRL's losses detach the critic inside the actor loss and the actor
+    inside the critic target, so one backward pass gives each network its own
+    gradient; stepping before the second backward would invalidate the graph.
+    With `compile_update` the whole step (losses, backward, clipping, Adam)
+    is one torch.compile graph per value of `update_actor`: the networks are
+    tiny, so Python and tensordict overhead, not arithmetic, set the speed.
+    """
+    critic_params = [p for group in critic_optimizer.param_groups for p in group["params"]]
+    actor_params = [p for group in actor_optimizer.param_groups for p in group["params"]]
+
+    def update(sample: TensorDictBase, update_actor: bool) -> dict[str, Tensor]:
+        loss_values = loss(sample)
+        total = sum(loss_values[key] for key in critic_keys)
+        if update_actor:
+            total = total + loss_values["loss_actor"]
+        critic_optimizer.zero_grad(set_to_none=True)
+        actor_optimizer.zero_grad(set_to_none=True)
+        total.backward()
+        torch.nn.utils.clip_grad_norm_(critic_params, grad_clip)
+        critic_optimizer.step()
+        if update_actor:
+            torch.nn.utils.clip_grad_norm_(actor_params, grad_clip)
+            actor_optimizer.step()
+        return {key: loss_values[key].detach() for key in ("loss_actor", *critic_keys)}
+
+    return torch.compile(update) if compile_update else update
 
 
 @hydra.main(config_path=str(CONFIG_DIR), config_name="config", version_base="1.3")

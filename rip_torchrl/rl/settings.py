@@ -59,6 +59,7 @@ class TrainConfig:
     eval_episodes: int
     checkpoint_every_frames: int
     threads: int
+    compile_update: bool
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,8 @@ TINY = [
     "train.eval_episodes=2",
     "train.checkpoint_every_frames=128",
     "logger.log_every_frames=64",
+    # the compiled update is checked against eager in test_update.py; here it would only add compile time
+    "train.compile_update=false",
 ]
 
 

@@ -1,0 +1,49 @@
+"""The gradient step: compiled and eager compute the same updates."""
+
+import copy
+
+import torch
+import torch._inductor.config
+
+from rip_torchrl.config import compose_config
+from rip_torchrl.rl.agents import actor_parameters, critic_parameters, make_actor, make_critic, make_loss
+from rip_torchrl.rl.settings import Settings
+from rip_torchrl.train import TRANSITION_KEYS, make_training_env, make_update
+
+
+def _learner(settings: Settings, action_spec, compile_update: bool):
+    torch.manual_seed(0)
+    actor, critic = make_actor(settings.algo, action_spec), make_critic(settings.algo)
+    loss, _ = make_loss(settings.algo, actor, critic, action_spec)
+    actor_optimizer = torch.optim.Adam(actor_parameters(loss), lr=settings.optim.actor_lr)
+    critic_optimizer = torch.optim.Adam(critic_parameters(settings.algo, loss), lr=settings.optim.critic_lr)
+    update = make_update(loss, actor_optimizer, critic_optimizer, ("loss_qvalue",), settings.optim.grad_clip,
+                         compile_update)  # fmt: skip
+    return loss, update
+
+
+def _seeded(update, batch, step: int):
+    torch.manual_seed(step)
+    return update(batch, step % 2 == 1)
+
+
+# TD3's target policy smoothing draws noise; inductor has its own RNG unless it falls back to eager's.
+@torch._inductor.config.patch(fallback_random=True)
+def test_compiled_update_matches_eager():
+    cfg = compose_config([])
+    settings = Settings.from_config(cfg)
+    env = make_training_env(cfg, num_envs=4, seed=0)
+    with torch.no_grad():
+        transitions = env.rollout(64, break_when_any_done=False).reshape(-1).select(*TRANSITION_KEYS)
+    batches = [transitions[torch.randperm(transitions.numel(), generator=torch.Generator().manual_seed(i))[:128]]
+               for i in range(6)]  # fmt: skip
+    learners = [_learner(settings, env.action_spec_unbatched, compile_update) for compile_update in (False, True)]
+    for step, batch in enumerate(batches):
+        eager, compiled = (_seeded(update, copy.deepcopy(batch), step) for _, update in learners)
+        for key in eager:
+            torch.testing.assert_close(compiled[key], eager[key], rtol=1e-4, atol=1e-5, msg=f"step {step}: {key}")
+    (eager_loss, _), (compiled_loss, _) = learners
+    eager_params = eager_loss.actor_network_params.values(True, True)
+    compiled_params = compiled_loss.actor_network_params.values(True, True)
+    moved = max((p - q).abs().max().item() for p, q in zip(eager_params, compiled_params, strict=True))
+    assert moved < 1e-5, f"actor parameters differ by {moved} after 6 steps"
