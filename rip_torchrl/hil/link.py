@@ -1,0 +1,113 @@
+"""The host's end of the serial link, on pyserial: a real port (`/dev/ttyACM0`), QEMU's TCP serial
+(`socket://127.0.0.1:PORT`) or a loopback (`loop://`), all through `serial.serial_for_url`."""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from typing import TypeVar
+
+import serial
+
+from rip_torchrl.hil.protocol import (
+    Command,
+    CommandMessage,
+    FrameDecoder,
+    LinkCounters,
+    Message,
+    Status,
+    encode_frame,
+)
+
+DEFAULT_BAUDRATE = 115200
+MessageT = TypeVar("MessageT")
+
+
+class LinkError(RuntimeError):
+    """The link could not be opened, or the expected reply did not come."""
+
+
+class SerialLink:
+    """Frames over one pyserial port. Messages that arrive while waiting for another kind are kept in
+    `inbox` (telemetry, fault reports) rather than lost."""
+
+    def __init__(self, port: serial.SerialBase) -> None:
+        self.port = port
+        self.decoder = FrameDecoder()
+        self.inbox: deque[Message] = deque()
+        self.frames_sent = 0
+
+    @classmethod
+    def open(cls, url: str, baudrate: int = DEFAULT_BAUDRATE, connect_timeout: float = 0.0) -> SerialLink:
+        """Open `url`; retry for up to `connect_timeout` s while the other end is not listening yet (QEMU)."""
+        give_up = time.monotonic() + connect_timeout
+        while True:
+            try:
+                return cls(serial.serial_for_url(url, baudrate=baudrate, timeout=0.05, write_timeout=5.0))
+            except (serial.SerialException, ValueError) as error:
+                if time.monotonic() >= give_up:
+                    raise LinkError(f"cannot open serial link '{url}': {error}") from None
+                time.sleep(0.05)
+
+    @property
+    def counters(self) -> LinkCounters:
+        """Frames received and dropped on the host side."""
+        return self.decoder.counters
+
+    def send(self, message: Message) -> None:
+        self.write_raw(encode_frame(message))
+        self.frames_sent += 1
+
+    def write_raw(self, data: bytes) -> None:
+        self.port.write(data)
+
+    def poll(self) -> None:
+        """Read what has arrived into the inbox without waiting."""
+        waiting = self.port.in_waiting
+        if waiting:
+            self.inbox.extend(self.decoder.feed(self.port.read(waiting)))
+
+    def receive(self, timeout: float) -> Message | None:
+        """The next message, or None after `timeout` s (wall clock, only a guard against a dead peer)."""
+        give_up = time.monotonic() + timeout
+        while not self.inbox:
+            data = self.port.read(max(1, self.port.in_waiting))
+            if data:
+                self.inbox.extend(self.decoder.feed(data))
+            elif time.monotonic() >= give_up:
+                return None
+        return self.inbox.popleft()
+
+    def wait_for(self, kind: type[MessageT], timeout: float, keep_others: bool = True) -> MessageT:
+        """The first message of type `kind`; others stay in the inbox (in order) if `keep_others`."""
+        give_up = time.monotonic() + timeout
+        kept: list[Message] = []
+        try:
+            while True:
+                for index, message in enumerate(self.inbox):
+                    if isinstance(message, kind):
+                        del self.inbox[index]
+                        return message
+                kept.extend(self.inbox)
+                self.inbox.clear()
+                message = self.receive(max(0.0, give_up - time.monotonic()))
+                if message is None:
+                    raise LinkError(f"no {kind.__name__} frame within {timeout} s (host counters {self.counters})")
+                self.inbox.append(message)
+        finally:
+            if keep_others:
+                self.inbox.extendleft(reversed(kept))
+
+    def command(self, command: Command, argument: int = 0, timeout: float = 5.0) -> Status:
+        """Send a command and return the firmware's STATUS reply."""
+        self.send(CommandMessage(int(command), argument))
+        return self.wait_for(Status, timeout)
+
+    def close(self) -> None:
+        self.port.close()
+
+    def __enter__(self) -> SerialLink:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()

@@ -1,0 +1,183 @@
+"""Hardware-in-the-loop: the Python plant in lock-step with the firmware over the serial link.
+
+Each control period the host measures the simulated plant like the env's sensor model does (encoder counts,
+optional noise), sends the counts in a SENSOR frame, waits for the firmware's ACTION frame, and integrates
+the plant over one period with the voltage the firmware applied. The firmware computes the observation,
+velocity estimate, policy and safety logic itself; the host only stands in for the motor and the encoders.
+Trajectories are recorded in `rip_torchrl.evaluation.rollout.Trajectories`, so `rip-eval`'s metrics apply.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import torch
+from torch import Tensor
+
+from rip_torchrl.envs.rotary_pendulum import RotaryPendulumEnv
+from rip_torchrl.evaluation.rollout import Trajectories
+from rip_torchrl.hil.constants import FirmwareConstants
+from rip_torchrl.hil.link import LinkError, SerialLink
+from rip_torchrl.hil.protocol import (
+    OBSERVATION_DIM,
+    Action,
+    Command,
+    Fault,
+    FaultReport,
+    Mode,
+    Ready,
+    Sensor,
+    State,
+    Telemetry,
+)
+
+REPLY_TIMEOUT = 10.0  # s of wall clock per step: only a guard against a dead firmware, never a measurement
+
+
+class HilError(RuntimeError):
+    """The firmware does not match the host's config, or refused a command."""
+
+
+@dataclass
+class HilEpisode:
+    """One episode. states [T+1, 5] true plant states; actions, voltages [T] as the firmware applied them;
+    observations [T, 7] as the firmware computed them (from its telemetry); firmware_states [T] (`State`)."""
+
+    states: Tensor
+    actions: Tensor
+    voltages: Tensor
+    observations: Tensor
+    firmware_states: Tensor
+    terminated: bool
+    faults: list[FaultReport] = field(default_factory=list)
+
+    @property
+    def steps(self) -> int:
+        return self.actions.shape[0]
+
+
+def check_firmware(ready: Ready, constants: FirmwareConstants) -> None:
+    """The firmware must be built from the same plant and sensor constants as the host's plant."""
+    if ready.config_id != constants.config_id:
+        raise HilError(
+            f"firmware built for other constants: its config id 0x{ready.config_id:08x} "
+            f"({ready.counts_per_revolution} counts/rev, Ts {ready.period_us} us, {ready.max_voltage} V, "
+            f"arm limit {ready.arm_limit:.4f} rad), host 0x{constants.config_id:08x} "
+            f"({constants.counts_per_revolution} counts/rev, Ts {constants.period_us} us, "
+            f"{constants.max_voltage} V, arm limit {constants.arm_limit:.4f} rad): rebuild with the same CONFIG"
+        )
+
+
+class HilSession:
+    """Episodes over one link. `env` supplies the plant (simulator, nominal coefficients, sensor model,
+    episode length, arm limit); `seed` seeds the sensor noise."""
+
+    def __init__(self, link: SerialLink, ready: Ready, env: RotaryPendulumEnv, seed: int = 0) -> None:
+        if env.batch_size != torch.Size([]):
+            raise ValueError(f"HilSession: env batch_size must be (), got {tuple(env.batch_size)}")
+        if env.sensors.counts_per_revolution == 0:
+            raise HilError("the env has ideal sensors; the firmware reads encoder counts (use env=sim2real)")
+        self.link = link
+        self.env = env
+        self.generator = torch.Generator().manual_seed(seed)
+        self.resolution = env.sensors.resolution
+        self._expect(self.link.command(Command.MODE, Mode.HIL), "MODE HIL")
+        self._expect(self.link.command(Command.TELEMETRY, 1), "TELEMETRY 1")
+
+    def _expect(self, status, what: str) -> None:
+        if not status.accepted:
+            raise HilError(
+                f"firmware refused {what}: state {State(status.state).name}, faults {Fault(status.faults)!r}"
+            )
+
+    def counts(self, state: Tensor) -> tuple[int, int]:
+        """Encoder counts of the plant state as the env's sensor model measures it."""
+        measured = self.env.sensors.measure_angles(state[0:2], self.generator)
+        arm, pendulum = torch.round(measured / self.resolution).to(torch.int64).tolist()
+        return arm, pendulum
+
+    def exchange(self, step: int, state: Tensor) -> tuple[Action, Telemetry, list[FaultReport]]:
+        """One lock-step: counts out, the firmware's ACTION (and its telemetry, fault reports) back."""
+        arm, pendulum = self.counts(state)
+        self.link.send(Sensor(step, arm, pendulum))
+        action: Action | None = None
+        telemetry: Telemetry | None = None
+        faults: list[FaultReport] = []
+        while action is None or telemetry is None:
+            message = self.link.receive(REPLY_TIMEOUT)
+            if message is None:
+                raise LinkError(f"step {step}: no reply from the firmware within {REPLY_TIMEOUT} s")
+            if isinstance(message, Action) and message.step == step:
+                action = message
+            elif isinstance(message, Telemetry) and message.step == step:
+                telemetry = message
+            elif isinstance(message, FaultReport):
+                faults.append(message)
+        return action, telemetry, faults
+
+    def run_episode(
+        self,
+        initial_state: Tensor,
+        steps: int | None = None,
+        stop_on_termination: bool = True,
+        voltage_override: Callable[[int], float | None] | None = None,
+    ) -> HilEpisode:
+        """Reset and arm the firmware, then run `steps` (default: the env's episode length) periods from
+        `initial_state` [5]. The episode ends when the arm leaves its travel, as in the env, unless
+        `stop_on_termination` is False. `voltage_override(step)` may replace the firmware's voltage
+        (a disturbance that drives the arm past its limit, for the safety path)."""
+        env = self.env
+        steps = env.max_steps if steps is None else steps
+        self._expect(self.link.command(Command.RESET), "RESET")
+        self._expect(self.link.command(Command.ARM), "ARM")
+        state = initial_state.to(env.state_dtype).clone()
+        states, actions, voltages, observations, firmware_states = [state], [], [], [], []
+        faults: list[FaultReport] = []
+        terminated = False
+        for step in range(steps):
+            action, telemetry, step_faults = self.exchange(step, state)
+            faults += step_faults
+            voltage = action.voltage
+            if voltage_override is not None and (override := voltage_override(step)) is not None:
+                voltage = override
+            state = env.simulator.step(state, torch.tensor(voltage, dtype=env.state_dtype), env.coefficients)
+            states.append(state)
+            actions.append(action.action)
+            voltages.append(voltage)
+            observations.append(telemetry.observation)
+            firmware_states.append(action.state)
+            terminated = terminated or bool(state[0].abs() > env.plant.arm.limit)
+            if terminated and stop_on_termination:
+                break
+        self.link.command(Command.DISARM)
+        return HilEpisode(
+            states=torch.stack(states),
+            actions=torch.tensor(actions, dtype=torch.float32),
+            voltages=torch.tensor(voltages, dtype=torch.float32),
+            observations=torch.tensor(observations, dtype=torch.float32).reshape(-1, OBSERVATION_DIM),
+            firmware_states=torch.tensor(firmware_states, dtype=torch.int64),
+            terminated=terminated,
+            faults=faults,
+        )
+
+
+def trajectories(episodes: list[HilEpisode], period: float, steps: int) -> Trajectories:
+    """Episodes of up to `steps` periods as `rip-eval`'s batched `Trajectories`; the rows of an episode
+    that ended early are padded with its last state and marked invalid."""
+    count = len(episodes)
+    states = torch.zeros(count, steps + 1, 5, dtype=torch.float64)
+    observations = torch.zeros(count, steps, OBSERVATION_DIM)
+    actions = torch.zeros(count, steps)
+    voltages = torch.zeros(count, steps)
+    valid = torch.zeros(count, steps + 1, dtype=torch.bool)
+    for row, episode in enumerate(episodes):
+        length = episode.steps
+        states[row, : length + 1] = episode.states.to(torch.float64)
+        states[row, length + 1 :] = episode.states[-1].to(torch.float64)
+        observations[row, :length] = episode.observations
+        actions[row, :length] = episode.actions
+        voltages[row, :length] = episode.voltages
+        valid[row, : length + 1] = True
+    terminated = torch.tensor([episode.terminated for episode in episodes])
+    return Trajectories(period, states, observations, actions, voltages, valid, terminated)

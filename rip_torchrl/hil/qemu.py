@@ -1,0 +1,90 @@
+"""Boot a firmware image in QEMU (`mps2-an386`, Cortex-M4F) with its UART on a local TCP port.
+
+QEMU waits (`wait=on`) until the host connects, so nothing the firmware sends is lost; the host then waits
+for the READY frame before sending anything, because bytes sent before the guest enables its UART are lost.
+`-icount shift=0` makes the guest clock count instructions (1 ns each): deadlines and timeouts inside the
+firmware then depend on the code, not on how busy this machine is.
+"""
+
+from __future__ import annotations
+
+import shutil
+import socket
+import subprocess
+from collections.abc import Sequence
+from pathlib import Path
+
+from rip_torchrl.hil.link import LinkError, SerialLink
+from rip_torchrl.hil.protocol import Ready
+
+MACHINE = "mps2-an386"
+QEMU_BINARY = "qemu-system-arm"
+READY_TIMEOUT = 30.0  # s of wall clock: a guard against a firmware that never boots
+
+
+def free_tcp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def qemu_command(elf: Path, port: int, extra: Sequence[str] = (), icount: bool = True) -> list[str]:
+    """The exact QEMU command line for `elf` with UART0 on 127.0.0.1:`port`."""
+    command = [QEMU_BINARY, "-machine", MACHINE, "-nographic", "-monitor", "none"]
+    command += ["-serial", f"tcp:127.0.0.1:{port},server=on,wait=on,nodelay=on"]
+    if icount:
+        command += ["-icount", "shift=0"]
+    return [*command, *extra, "-kernel", str(elf)]
+
+
+class QemuFirmware:
+    """A running QEMU with the firmware and the host's `SerialLink` to it (context manager).
+
+    `ready` is the firmware's READY frame. `extra_args` go to QEMU (e.g. `-plugin` for counting).
+    """
+
+    def __init__(self, elf: str | Path, extra_args: Sequence[str] = (), icount: bool = True) -> None:
+        self.elf = Path(elf)
+        if not self.elf.is_file():
+            raise FileNotFoundError(f"{self.elf}: no such firmware image (build it with `make firmware`)")
+        if shutil.which(QEMU_BINARY) is None:
+            raise LinkError(f"{QEMU_BINARY} not found (install it with `make toolchain`)")
+        self.port = free_tcp_port()
+        self.command = qemu_command(self.elf, self.port, extra_args, icount)
+        self.process: subprocess.Popen | None = None
+        self.link: SerialLink | None = None
+        self.ready: Ready | None = None
+
+    def start(self) -> QemuFirmware:
+        self.process = subprocess.Popen(self.command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                        stderr=subprocess.STDOUT)  # fmt: skip
+        try:
+            self.link = SerialLink.open(f"socket://127.0.0.1:{self.port}", connect_timeout=READY_TIMEOUT)
+            self.ready = self.link.wait_for(Ready, READY_TIMEOUT, keep_others=False)
+        except LinkError as error:
+            output = self.stop()
+            raise LinkError(f"{self.elf} in QEMU: {error}; QEMU said: {output.strip() or '(nothing)'}") from None
+        return self
+
+    def stop(self) -> str:
+        """Close the link, end QEMU, and return what QEMU printed."""
+        if self.link is not None:
+            self.link.close()
+            self.link = None
+        output = ""
+        if self.process is not None:
+            if self.process.poll() is None:
+                self.process.terminate()
+            try:
+                output = self.process.communicate(timeout=10)[0].decode(errors="replace")
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                output = self.process.communicate()[0].decode(errors="replace")
+            self.process = None
+        return output
+
+    def __enter__(self) -> QemuFirmware:
+        return self.start()
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.stop()
