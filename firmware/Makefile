@@ -49,7 +49,14 @@ QEMU_DIR := $(BUILD)/qemu-$(PRECISION)
 STM32_DIR := $(BUILD)/stm32f4-$(PRECISION)
 HOST_DIR := $(BUILD)/host-$(PRECISION)
 
-.PHONY: all qemu stm32f4 host-test qemu-test check harnesses plugin clean
+.PHONY: all qemu stm32f4 host-test qemu-test check harnesses plugin clean FORCE
+
+# Each build directory remembers what it was built from; a different policy or config rebuilds it.
+BUILD_KEY := $(abspath $(POLICY_DIR)) $(PRECISION) $(CONFIG)
+.PRECIOUS: %/build.key
+%/build.key: FORCE
+	@mkdir -p $(@D)
+	@echo '$(BUILD_KEY)' | cmp -s - $@ || echo '$(BUILD_KEY)' > $@
 all: qemu stm32f4
 
 qemu: $(QEMU_DIR)/firmware.elf
@@ -64,14 +71,14 @@ $(CONSTANTS): ../rip_torchrl/hil/constants.py $(wildcard ../conf/plant/*.yaml) $
 $(BUILD)/random_policy/rip_policy.h $(BUILD)/random_policy/rip_policy_f32.c $(BUILD)/random_policy/rip_policy_q8.c &:
 	$(PYTHON) -m rip_torchrl.hil.policy_sources --out $(BUILD)/random_policy
 
-$(QEMU_DIR)/firmware.elf: $(CORE) boards/qemu/board.c boards/qemu/vectors.c boards/common/startup.c $(POLICY_SOURCE) $(CONSTANTS) $(wildcard core/*.h boards/common/*)
+$(QEMU_DIR)/firmware.elf: $(CORE) boards/qemu/board.c boards/qemu/vectors.c boards/common/startup.c $(POLICY_SOURCE) $(CONSTANTS) $(QEMU_DIR)/build.key $(wildcard core/*.h boards/common/*)
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_FLAGS) $(INCLUDES) $(ARM_LINK) -Tboards/qemu/mps2_an386.ld -o $@ \
 		$(CORE) boards/qemu/board.c boards/qemu/vectors.c boards/common/startup.c $(POLICY_SOURCE) \
 		--specs=nano.specs --specs=nosys.specs -lm -Wl,-Map=$(@:.elf=.map)
 	tools/size_budget.sh $@ $(FLASH_BUDGET) $(RAM_BUDGET)
 
-$(STM32_DIR)/firmware.elf: $(CORE) boards/stm32f4/board.c boards/common/startup.c $(POLICY_SOURCE) $(CONSTANTS) $(wildcard core/*.h boards/common/* boards/stm32f4/*.h)
+$(STM32_DIR)/firmware.elf: $(CORE) boards/stm32f4/board.c boards/common/startup.c $(POLICY_SOURCE) $(CONSTANTS) $(STM32_DIR)/build.key $(wildcard core/*.h boards/common/* boards/stm32f4/*.h)
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_FLAGS) $(INCLUDES) $(ARM_LINK) -Tboards/stm32f4/stm32f446re.ld -o $@ \
 		$(CORE) boards/stm32f4/board.c boards/common/startup.c $(POLICY_SOURCE) \
@@ -82,14 +89,14 @@ $(STM32_DIR)/firmware.hex: $(STM32_DIR)/firmware.elf
 	arm-none-eabi-objcopy -O ihex $< $@
 
 # Unit-test and harness images: the host board's memory HAL, printf and files through semihosting.
-$(QEMU_DIR)/%.elf: tests/%.c $(CORE) boards/host/board.c boards/qemu/vectors.c boards/common/startup.c $(POLICY_SOURCE) $(CONSTANTS) $(wildcard core/*.h tests/*.h)
+$(QEMU_DIR)/%.elf: tests/%.c $(CORE) boards/host/board.c boards/qemu/vectors.c boards/common/startup.c $(POLICY_SOURCE) $(CONSTANTS) $(QEMU_DIR)/build.key $(wildcard core/*.h tests/*.h)
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_FLAGS) $(INCLUDES) -Iboards/host -Itests $(ARM_LINK) -Tboards/qemu/mps2_an386.ld \
 		-Wl,--defsym=STACK_SIZE=0x8000 -Wl,--defsym=HEAP_SIZE=0x20000 -o $@ \
 		$< $(CORE) boards/host/board.c boards/qemu/vectors.c boards/common/startup.c tests/semihosting.c \
 		$(POLICY_SOURCE) --specs=rdimon.specs -lm
 
-$(HOST_DIR)/%: tests/%.c $(CORE) boards/host/board.c $(POLICY_SOURCE) $(CONSTANTS) $(wildcard core/*.h tests/*.h)
+$(HOST_DIR)/%: tests/%.c $(CORE) boards/host/board.c $(POLICY_SOURCE) $(CONSTANTS) $(HOST_DIR)/build.key $(wildcard core/*.h tests/*.h)
 	@mkdir -p $(@D)
 	$(HOST_CC) $(COMMON_FLAGS) $(INCLUDES) -Iboards/host -Itests -o $@ $< $(CORE) boards/host/board.c $(POLICY_SOURCE) -lm
 

@@ -1,0 +1,70 @@
+"""Building firmware images from Python (rip-flash, rip-hil, the tests): `make -C firmware` with the
+precision, policy directory and config overrides as make variables."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+FIRMWARE_DIR = Path(__file__).resolve().parents[2] / "firmware"
+TARGETS = ("qemu", "stm32f4")
+PRECISIONS = ("f32", "q8")
+REFERENCE_POLICY_DIR = FIRMWARE_DIR.parent / "export" / "reference"
+
+
+class BuildError(RuntimeError):
+    """The toolchain is missing or `make` failed."""
+
+
+def make_command(
+    goals: Sequence[str], precision: str = "f32", policy_dir: Path | None = None, config: Sequence[str] = ()
+) -> list[str]:
+    """The exact `make` command line (run from anywhere: it uses -C)."""
+    if precision not in PRECISIONS:
+        raise BuildError(f"precision = {precision!r}: expected one of {', '.join(PRECISIONS)}")
+    command = ["make", "--no-print-directory", "-C", str(FIRMWARE_DIR), f"PRECISION={precision}"]
+    command.append(f"PYTHON={sys.executable}")
+    if policy_dir is not None:
+        if not (Path(policy_dir) / "rip_policy.h").is_file():
+            raise BuildError(f"policy_dir = {policy_dir}: no rip_policy.h there (export one with rip-export)")
+        command.append(f"POLICY_DIR={Path(policy_dir).resolve()}")
+    if config:
+        command.append(f"CONFIG={' '.join(config)}")
+    return [*command, *goals]
+
+
+def image_path(target: str, precision: str = "f32", suffix: str = ".elf") -> Path:
+    if target not in TARGETS:
+        raise BuildError(f"target = {target!r}: expected one of {', '.join(TARGETS)}")
+    return FIRMWARE_DIR / "build" / f"{target}-{precision}" / f"firmware{suffix}"
+
+
+def run_make(goals: Sequence[str], precision: str = "f32", policy_dir: Path | None = None,
+             config: Sequence[str] = ()) -> str:  # fmt: skip
+    """Run make and return its output; BuildError with the output if it fails."""
+    if shutil.which("arm-none-eabi-gcc") is None:
+        raise BuildError("arm-none-eabi-gcc not found: install the toolchain with `make toolchain`")
+    command = make_command(goals, precision, policy_dir, config)
+    result = subprocess.run(command, capture_output=True, text=True)
+    output = result.stdout + result.stderr
+    if result.returncode != 0:
+        raise BuildError(f"{' '.join(command)} failed ({result.returncode}):\n{output}")
+    return output
+
+
+def build_image(target: str, precision: str = "f32", policy_dir: Path | None = None,
+                config: Sequence[str] = ()) -> Path:  # fmt: skip
+    """Build one firmware image and return its ELF."""
+    run_make([target], precision, policy_dir, config)
+    return image_path(target, precision)
+
+
+def default_policy_dir() -> Path:
+    """Where a build without POLICY_DIR takes the policy from: the shipped reference when it is there,
+    else the random-actor export under firmware/build (what firmware/Makefile does)."""
+    if (REFERENCE_POLICY_DIR / "rip_policy.h").is_file():
+        return REFERENCE_POLICY_DIR
+    return FIRMWARE_DIR / "build" / "random_policy"

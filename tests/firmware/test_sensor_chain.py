@@ -1,0 +1,53 @@
+"""The firmware's observation (encoder counts -> angles -> filtered finite-difference velocities -> eq. 16)
+is the one the training env computes with `env=sim2real` sensors, checked on a closed-loop trajectory."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from rip_torchrl.control.baseline import EnergySwingUpLQR
+from rip_torchrl.envs.factory import make_env
+from rip_torchrl.hil.constants import firmware_config
+from tests.firmware.conftest import run_harness
+
+STEPS = 1000
+SENSOR_CHAIN = 1
+
+
+@pytest.fixture(scope="module")
+def env_rollout():
+    """One env episode of the classical swing-up (fast arm and pendulum motion, arm inside its travel),
+    and the encoder counts the env's sensor model measured."""
+    env = make_env(firmware_config(), seed=3)
+    base = env.base_env
+    controller = EnergySwingUpLQR(base.plant, base.period, base.simulator)
+
+    def policy(tensordict):
+        voltage = controller(tensordict["state"])
+        tensordict["action"] = (voltage / base.plant.motor.max_voltage).reshape(1).to(torch.float32)
+        return tensordict
+
+    with torch.no_grad():
+        rollout = env.rollout(STEPS, policy, break_when_any_done=False)
+    assert not rollout["next", "done"][:-1].any(), "the episode must run to the end without a reset"
+    resolution = env.base_env.sensors.resolution
+    angles = torch.cat((rollout["arm_angle"], rollout["pendulum_angle"]), dim=-1)
+    counts = torch.round(angles / resolution).to(torch.int32).numpy()
+    return counts, rollout["observation"].numpy()
+
+
+@pytest.mark.parametrize("target", ["host", "qemu"])
+def test_firmware_observation_matches_the_env(firmware_builds, env_rollout, target, tmp_path):
+    counts, env_observation = env_rollout
+    output = run_harness(target, "f32", SENSOR_CHAIN, counts.astype("<i4"), tmp_path)
+    firmware = np.frombuffer(output, dtype="<f4").reshape(len(counts), 7)
+    angle_error = np.abs(firmware[:, [0, 1, 3, 4]] - env_observation[:, [0, 1, 3, 4]]).max()
+    velocity_error = np.abs(firmware[:, [2, 5]] - env_observation[:, [2, 5]]).max()
+    velocity_scale = np.abs(env_observation[:, [2, 5]]).max()
+    print(f"{target}: {len(counts)} steps, max |sin/cos error| {angle_error:.3g}, "
+          f"max |velocity error| {velocity_error:.3g} rad/s of {velocity_scale:.3g} rad/s")  # fmt: skip
+    assert velocity_scale > 1.0, "the trajectory should move"
+    assert angle_error <= 2e-6, f"sin/cos of the encoder angles differ by {angle_error}"
+    assert velocity_error <= 1e-5 * velocity_scale, f"velocity estimates differ by {velocity_error} rad/s"
