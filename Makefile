@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: train test lint bench-sim clean reference
+.PHONY: train test lint bench-sim bench-train clean reference
 
 # torch first and pinned: this release is on the machine's disk as a CPU build,
 # a bare `torch` resolved by pip would pull a multi-GB CUDA build.
@@ -38,6 +38,11 @@ test: $(STAMP) lint
 
 bench-sim: $(STAMP)
 	$(BIN)/python benchmarks/bench_sim.py --update BENCHMARKS.md
+
+# ~1 h: TD3 on 3 seeds, DDPG and SAC to 100k frames, then throughput against Stable-Baselines3.
+bench-train: $(STAMP)
+	$(BIN)/pip install --quiet 'stable-baselines3>=2.3'
+	$(BIN)/python benchmarks/bench_train.py all --update BENCHMARKS.md
 
 clean:
 	rm -rf $(VENV) outputs multirun .pytest_cache .ruff_cache

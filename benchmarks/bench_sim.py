@@ -7,22 +7,18 @@ simulator rows of BENCHMARKS.md.
 from __future__ import annotations
 
 import argparse
-import datetime
-import platform
 import statistics
-import subprocess
 import time
 from pathlib import Path
 
 import torch
+from report import commit, machine, replace_block, today
 
 from rip_torchrl.config import compose_config
 from rip_torchrl.envs.factory import make_env
 from rip_torchrl.plant.dynamics import coefficients
 from rip_torchrl.plant.params import load_plant
 from rip_torchrl.plant.simulator import Simulator
-
-BEGIN, END = "<!-- bench-sim:begin -->", "<!-- bench-sim:end -->"
 
 
 def _median_rate(run, steps: int, batch: int, repeats: int) -> tuple[float, float, float]:
@@ -65,25 +61,11 @@ def bench_env(batch: int, steps: int, repeats: int) -> tuple[float, float, float
     return _median_rate(run, steps, batch, repeats)
 
 
-def machine() -> str:
-    model = next(
-        (
-            line.split(":", 1)[1].strip()
-            for line in Path("/proc/cpuinfo").read_text().splitlines()
-            if "model name" in line
-        ),
-        platform.processor(),
-    )
-    return f"{torch.get_num_threads()} threads / nproc {subprocess.check_output(['nproc']).decode().strip()}, {model}"
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--update", type=Path, help="BENCHMARKS.md to rewrite")
     args = parser.parse_args()
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    date = datetime.date.today().isoformat()
     rows = []
     cases = [
         ("raw dynamics (Simulator, compiled)", bench_dynamics, {1: 2000, 16: 2000, 4096: 400}),
@@ -94,18 +76,12 @@ def main() -> None:
             median, low, high = bench(batch, steps, args.repeats)
             row = (
                 f"| {what}, batch {batch} | `make bench-sim` | {median:,.0f} env-steps/s "
-                f"({low:,.0f}-{high:,.0f}), N={args.repeats} | {machine()} | {date} | {commit} |"
+                f"({low:,.0f}-{high:,.0f}), N={args.repeats} | {machine()} | {today()} | {commit()} |"
             )
             print(row, flush=True)
             rows.append(row)
     if args.update:
-        text = args.update.read_text() if args.update.exists() else ""
-        block = "\n".join([BEGIN, *rows, END])
-        if BEGIN in text:
-            text = text[: text.index(BEGIN)] + block + text[text.index(END) + len(END) :]
-        else:
-            text += "\n" + block + "\n"
-        args.update.write_text(text)
+        replace_block(args.update, "bench-sim", rows)
 
 
 if __name__ == "__main__":

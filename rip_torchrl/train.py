@@ -69,6 +69,7 @@ class Progress:
     recent_returns: list[float] = field(default_factory=list)
     best_eval_return: float = -math.inf
     last_eval_success: float = float("nan")
+    elapsed_s: float = 0.0  # wall-clock time spent training, over all resumed segments
 
     def window_mean(self, window: int) -> float:
         returns = self.recent_returns[-window:]
@@ -198,6 +199,7 @@ def train(cfg: DictConfig) -> str:
         total=settings.train.max_frames, initial=progress.frames, unit="frames", file=sys.stdout, mininterval=2.0
     )
     started, frames_at_start = time.perf_counter(), progress.frames
+    tick, last_log = started, (started, progress.frames)
     next_eval = progress.frames + settings.train.eval_every_frames
     next_checkpoint = progress.frames + settings.train.checkpoint_every_frames
     next_log = progress.frames + settings.logger.log_every_frames
@@ -222,12 +224,16 @@ def train(cfg: DictConfig) -> str:
                 if update_actor:
                     target_updater.step()
 
+        now = time.perf_counter()
+        progress.elapsed_s += now - tick
+        tick = now
         window_mean = progress.window_mean(settings.train.window)
         if progress.frames >= next_eval:
             next_eval += settings.train.eval_every_frames
             eval_return, progress.last_eval_success = evaluate(eval_env, actor, seed=cfg.seed + 10_000)
             logger.log_scalar("eval/return", eval_return, step=progress.frames)
             logger.log_scalar("eval/success_rate", progress.last_eval_success, step=progress.frames)
+            logger.log_scalar("eval/elapsed_s", progress.elapsed_s, step=progress.frames)
             if eval_return > progress.best_eval_return:
                 progress.best_eval_return = eval_return
                 save_actor(run_dir / BEST_CHECKPOINT)
@@ -240,7 +246,9 @@ def train(cfg: DictConfig) -> str:
                 logger.log_scalar("train/episode_return", sum(new_returns) / len(new_returns), step=progress.frames)
             logger.log_scalar("train/window_mean_return", max(window_mean, -1e9), step=progress.frames)
             logger.log_scalar("train/episodes", progress.episodes, step=progress.frames)
-            logger.log_scalar("train/fps", steps_per_second, step=progress.frames)
+            # env steps per second since the previous log line (the compile warm-up stays in its own interval)
+            logger.log_scalar("train/fps", (progress.frames - last_log[1]) / (now - last_log[0]), step=progress.frames)
+            last_log = (now, progress.frames)
         bar.update(batch.numel())
         bar.set_postfix(
             episodes=progress.episodes,

@@ -1,0 +1,177 @@
+"""`make bench-train`: sample efficiency and wall-clock of `rip-train`, and its throughput against SB3.
+
+learn:      `rip-train` per algorithm and seed (default: td3 on seeds 0 1 2, then ddpg and sac on seed 0),
+            evaluated on 100 seeded resets every `--eval-every` frames; reports the frames and minutes
+            to the first 100 % success (issue 3's goal: <= 100,000 frames and <= 10 min, 3 of 3 seeds).
+throughput: env-steps/s of `rip-train` against Stable-Baselines3 TD3 on the gymnasium adapter, with the
+            same networks (64-64 ReLU), batch 128 and one gradient step per env step, after the
+            random warm-up frames; median (min-max) over --repeats runs.
+
+Each run is a subprocess, one at a time, so the timings do not share the two cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from report import commit, machine, replace_block, today
+
+RANDOM_FRAMES = 5000  # conf/collector/default.yaml init_random_frames: SB3's learning_starts matches it
+
+
+def _row(what: str, result: str) -> str:
+    return f"| {what} | `make bench-train` | {result} | {machine()} | {today()} | {commit()} |"
+
+
+def _scalars(run_dir: Path, name: str) -> list[tuple[int, float]]:
+    path = run_dir / "logs" / "scalars" / f"{name}.csv"
+    if not path.is_file():
+        return []
+    return [(int(row[0]), float(row[1])) for row in csv.reader(path.open())]
+
+
+def train_run(run_dir: Path, overrides: list[str]) -> str:
+    """Run `rip-train` and return its stop line."""
+    command = [sys.executable, "-m", "rip_torchrl.train", f"hydra.run.dir={run_dir}", *overrides]
+    result = subprocess.run(command, capture_output=True, text=True)
+    if result.returncode:
+        raise RuntimeError(f"{' '.join(command)} failed:\n{result.stderr[-3000:]}")
+    return next((line for line in result.stdout.splitlines() if line.startswith("stopped:")), "")
+
+
+def learn(args: argparse.Namespace, scratch: Path) -> list[str]:
+    rows = []
+    for algo, seeds in (("td3", args.seeds), *((name, args.seeds[:1]) for name in args.other_algos)):
+        reached = []
+        for seed in seeds:
+            run_dir = scratch / f"{algo}-{seed}"
+            overrides = [f"algo={algo}", f"seed={seed}", f"train.max_frames={args.max_frames}",
+                         "train.eval_episodes=100", f"train.eval_every_frames={args.eval_every}"]  # fmt: skip
+            stop = train_run(run_dir, overrides)
+            success = _scalars(run_dir, "eval/success_rate")
+            elapsed = dict(_scalars(run_dir, "eval/elapsed_s"))
+            first = next((frames for frames, rate in success if rate >= 1.0), None)
+            best = max((rate for _, rate in success), default=0.0)
+            if first is None:
+                result = f"no 100 % success within {args.max_frames:,} frames (best {best:.0%})"
+            else:
+                reached.append((first, elapsed[first] / 60))
+                result = f"100 % success at {first:,} frames, {elapsed[first] / 60:.1f} min"
+            total = max(elapsed.values(), default=0.0) / 60
+            what = f"{algo} seed {seed}: first 100 % success on 100 seeded resets"
+            row = _row(what, f"{result}; {total:.1f} min in all, {stop.removeprefix('stopped: ')}")
+            print(row, flush=True)
+            rows.append(row)
+        if len(seeds) > 1:
+            summary = f"{len(reached)} of {len(seeds)} seeds reached 100 %"
+            if reached:
+                frames, minutes = zip(*reached, strict=True)
+                summary += (
+                    f"; frames {statistics.median(frames):,.0f} ({min(frames):,}-{max(frames):,}), "
+                    f"minutes {statistics.median(minutes):.1f} ({min(minutes):.1f}-{max(minutes):.1f})"
+                )
+            row = _row(f"{algo}, seeds {' '.join(map(str, seeds))}", f"{summary}, N={len(seeds)}")
+            print(row, flush=True)
+            rows.append(row)
+    return rows
+
+
+def torchrl_steps_per_second(run_dir: Path, frames: int) -> float:
+    """Steady-state env-steps/s of `rip-train`: the logged intervals after the warm-up and the compile."""
+    train_run(run_dir, [f"train.max_frames={RANDOM_FRAMES + frames}", "train.eval_every_frames=10000000",
+                        "train.checkpoint_every_frames=10000000", "logger.log_every_frames=1000"])  # fmt: skip
+    fps = [rate for step, rate in _scalars(run_dir, "train/fps") if step > RANDOM_FRAMES + 2000]
+    return statistics.median(fps)
+
+
+def sb3_steps_per_second(frames: int) -> float:
+    """Env-steps/s of SB3 TD3 on `rip_torchrl/SwingUp-v0` over `frames` steps after learning_starts."""
+    import gymnasium
+    import numpy as np
+    import torch
+    from stable_baselines3 import TD3
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    import rip_torchrl  # noqa: F401  (registers the env)
+
+    torch.set_num_threads(1)
+
+    class Clock(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.start = 0.0
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps == RANDOM_FRAMES + 1000:  # past learning_starts and SB3's first updates
+                self.start = time.perf_counter()
+            return True
+
+    env = gymnasium.make("rip_torchrl/SwingUp-v0")
+    model = TD3("MlpPolicy", env, learning_rate=1e-3, buffer_size=1_000_000, learning_starts=RANDOM_FRAMES,
+                batch_size=128, train_freq=1, gradient_steps=1, policy_delay=2, target_policy_noise=0.2,
+                action_noise=NormalActionNoise(np.zeros(1), np.full(1, 0.1)),
+                policy_kwargs={"net_arch": [64, 64]}, device="cpu", seed=0)  # fmt: skip
+    clock = Clock()
+    model.learn(total_timesteps=RANDOM_FRAMES + 1000 + frames, callback=clock)
+    return frames / (time.perf_counter() - clock.start)
+
+
+def throughput(args: argparse.Namespace, scratch: Path) -> list[str]:
+    ours = [torchrl_steps_per_second(scratch / f"throughput-{i}", args.throughput_frames) for i in range(args.repeats)]
+    theirs = []
+    for _ in range(args.repeats):
+        result = subprocess.run([sys.executable, __file__, "sb3-once", "--throughput-frames",
+                                 str(args.throughput_frames)], capture_output=True, text=True, check=True)  # fmt: skip
+        theirs.append(float(result.stdout.strip().splitlines()[-1]))
+    rows = [
+        _row(
+            f"{what}: env-steps/s, 1 gradient step per env step, batch 128, 64-64",
+            f"{statistics.median(rates):,.0f} ({min(rates):,.0f}-{max(rates):,.0f}), N={len(rates)}",
+        )
+        for what, rates in (
+            ("rip-train (TD3, 8 batched envs, compiled update)", ours),
+            ("Stable-Baselines3 TD3 on the gymnasium adapter", theirs),
+        )
+    ]
+    ratio = statistics.median(ours) / statistics.median(theirs)
+    rows.append(_row("rip-train / SB3 throughput (goal >= 2)", f"{ratio:.2f}x (medians)"))
+    for row in rows:
+        print(row, flush=True)
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("mode", choices=["learn", "throughput", "all", "sb3-once"])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--other-algos", nargs="*", default=["ddpg", "sac"])
+    parser.add_argument("--max-frames", type=int, default=100_000)
+    parser.add_argument("--eval-every", type=int, default=5000)
+    parser.add_argument("--throughput-frames", type=int, default=10_000)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--update", type=Path, help="BENCHMARKS.md to rewrite")
+    args = parser.parse_args()
+    if args.mode == "sb3-once":
+        print(sb3_steps_per_second(args.throughput_frames))
+        return
+    with tempfile.TemporaryDirectory(prefix="bench_train_") as scratch:
+        if args.mode in ("learn", "all"):
+            rows = learn(args, Path(scratch))
+            if args.update:
+                replace_block(args.update, "bench-train-learn", rows)
+        if args.mode in ("throughput", "all"):
+            rows = throughput(args, Path(scratch))
+            if args.update:
+                replace_block(args.update, "bench-train-throughput", rows)
+
+
+if __name__ == "__main__":
+    main()
