@@ -1,0 +1,125 @@
+"""Hardware-in-the-loop under QEMU: the firmware on an emulated Cortex-M4 and the Python plant in lock-step
+over the serial link; the safety path (arm limit, link loss) latches FAULT with the motor off."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from rip_torchrl.evaluation.metrics import episode_metrics
+from rip_torchrl.export.runtime import CActor
+from rip_torchrl.hil.build import default_policy_dir
+from rip_torchrl.hil.constants import FirmwareConstants, firmware_config
+from rip_torchrl.hil.link import LinkError
+from rip_torchrl.hil.loop import HilError, HilSession, check_firmware, trajectories
+from rip_torchrl.hil.protocol import Board, Command, Fault, FaultReport, State
+from rip_torchrl.task.reset import ResetDistribution
+
+STEPS = 150
+
+
+def test_ready_frame_describes_the_build(firmware, constants):
+    ready = firmware.ready
+    assert ready.board == Board.QEMU and ready.state == State.IDLE and ready.faults == 0
+    assert (ready.counts_per_revolution, ready.period_us) == (constants.counts_per_revolution, constants.period_us)
+    assert ready.max_voltage == pytest.approx(constants.max_voltage)
+    check_firmware(ready, constants)
+
+
+def test_firmware_for_another_plant_is_refused(firmware):
+    other = FirmwareConstants.from_config(firmware_config(["plant=qube_servo2"]))
+    with pytest.raises(HilError, match="config id"):
+        check_firmware(firmware.ready, other)
+
+
+def test_lock_step_episodes_from_seeded_resets(firmware, plant_env):
+    """Three seeded resets: every step the firmware answers the sample it was sent, its observation is the
+    env's observation of the same counts, and its action is the exported C policy's for that observation."""
+    session = HilSession(firmware.link, firmware.ready, plant_env, seed=0)
+    generator = torch.Generator().manual_seed(42)
+    initial_states = ResetDistribution().sample(torch.Size([3]), generator, torch.float32)
+    episodes = [session.run_episode(state, steps=STEPS) for state in initial_states]
+    policy = CActor(default_policy_dir() / "rip_policy_f32.c")
+    max_voltage = plant_env.plant.motor.max_voltage
+    for episode in episodes:
+        # Observations the env's sensor model gives for the states the plant went through.
+        counts = torch.stack([torch.tensor(session.counts(state)) for state in episode.states[:-1]])
+        angles = counts.to(torch.float32) * plant_env.sensors.resolution
+        assert torch.allclose(episode.observations[:, 0], torch.sin(angles[:, 0]), atol=1e-6)
+        assert torch.allclose(episode.observations[:, 4], torch.cos(angles[:, 1]), atol=1e-6)
+        assert torch.equal(episode.observations[1:, 6], episode.actions[:-1]), "u_prev is the previous action"
+        expected = torch.from_numpy(policy(episode.observations.numpy())[:, 0]).clamp(-1, 1)
+        error = (episode.actions - expected).abs().max().item()
+        assert error <= 1e-5, f"firmware action differs from the C policy by {error}"
+        assert torch.allclose(episode.voltages, episode.actions * max_voltage)
+        assert (episode.firmware_states == State.RUN).all() and not episode.faults
+    trajectory = trajectories(episodes, plant_env.period, STEPS)
+    metrics = episode_metrics(trajectory.states, trajectory.voltages, trajectory.period, trajectory.valid,
+                              trajectory.terminated)  # fmt: skip
+    print(
+        f"HIL: {len(episodes)} episodes, lengths {[e.steps for e in episodes]}, "
+        f"rms voltage {metrics['rms_voltage'].tolist()} V, host link {firmware.link.counters}"
+    )
+    assert firmware.link.counters.dropped == 0
+
+
+def test_arm_past_its_limit_latches_fault_and_zero_volts(firmware, plant_env):
+    """A disturbance (full voltage from the host, whatever the firmware says) drives the arm past its
+    travel: the firmware reports ARM_LIMIT once, then answers every sample with 0 V in FAULT, also after
+    the arm is back inside, until RESET."""
+    session = HilSession(firmware.link, firmware.ready, plant_env, seed=1)
+    limit = plant_env.plant.arm.limit
+    max_voltage = plant_env.plant.motor.max_voltage
+    start = torch.tensor([0.0, np.pi, 0.0, 0.0, 0.0])
+
+    def disturbance(step: int) -> float | None:
+        # Push out past the limit (step ~47 on seed_rip), pull back inside, then leave it to the firmware.
+        return max_voltage if step < 30 else -max_voltage if step < 70 else None
+
+    episode = session.run_episode(start, steps=200, stop_on_termination=False, voltage_override=disturbance)
+    arm_counts = torch.tensor([session.counts(state)[0] for state in episode.states[:-1]])
+    measured_arm = arm_counts.to(torch.float32) * plant_env.sensors.resolution
+    beyond = (measured_arm.abs() > limit).nonzero()
+    assert len(beyond), "the disturbance should drive the arm past its limit"
+    first_beyond = int(beyond[0])
+    assert [report.faults for report in episode.faults] == [Fault.ARM_LIMIT]
+    assert episode.faults[0].step == first_beyond
+    assert abs(episode.faults[0].arm_angle) > limit
+    after = slice(first_beyond, None)
+    assert (episode.firmware_states[after] == State.FAULT).all()
+    assert (episode.actions[after] == 0).all()
+    assert (episode.firmware_states[:first_beyond] == State.RUN).all()
+    assert episode.states[-1, 0].abs() < limit, "the arm came back inside its travel"
+    print(
+        f"fault path: arm past {limit:.3f} rad at step {first_beyond}, FAULT latched for "
+        f"{len(episode.actions) - first_beyond} steps at 0 V, arm back at {episode.states[-1, 0]:.3f} rad"
+    )
+    # Latched: ARM is refused until RESET.
+    assert firmware.link.command(Command.ARM).accepted == 0
+    status = firmware.link.command(Command.RESET)
+    assert status.state == State.IDLE and status.faults == 0
+    assert firmware.link.command(Command.ARM).state == State.RUN
+    firmware.link.command(Command.DISARM)
+
+
+def test_silent_host_latches_link_loss(firmware, plant_env):
+    session = HilSession(firmware.link, firmware.ready, plant_env)
+    firmware.link.command(Command.RESET)
+    session.exchange(0, torch.tensor([0.0, np.pi, 0.0, 0.0, 0.0]))
+    assert firmware.link.command(Command.ARM).state == State.RUN
+    report = firmware.link.wait_for(FaultReport, timeout=120.0)
+    assert report.faults == Fault.LINK_LOSS
+    action, _, _ = session.exchange(1, torch.tensor([0.0, np.pi, 0.0, 0.0, 0.0]))
+    assert action.state == State.FAULT and action.voltage == 0.0
+    firmware.link.command(Command.RESET)
+
+
+def test_a_dead_firmware_is_reported_not_waited_for(qemu_image, plant_env):
+    from rip_torchrl.hil.qemu import QemuFirmware
+
+    with QemuFirmware(qemu_image) as running:
+        running.process.kill()
+        running.process.wait()
+        with pytest.raises((LinkError, OSError)):
+            HilSession(running.link, running.ready, plant_env)
