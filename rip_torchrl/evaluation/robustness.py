@@ -168,7 +168,7 @@ def plot_heatmap(rows: Sequence[dict[str, Any]], path: Path, title: str) -> None
     }
     groups = {name: grid for name, grid in groups.items() if grid[0]}
     heights = [max(len(grid[0]), 1) + 1.5 for grid in groups.values()]
-    figure = Figure(figsize=(10, 0.45 * sum(heights) + 1.0))
+    figure = Figure(figsize=(10, 0.45 * sum(heights) + 1.0), layout="constrained")
     axes = figure.subplots(len(groups), 1, gridspec_kw={"height_ratios": heights}, squeeze=False)[:, 0]
     image = None
     for axis, (name, (row_labels, column_labels, cells)) in zip(axes, groups.items(), strict=True):
@@ -184,7 +184,7 @@ def plot_heatmap(rows: Sequence[dict[str, Any]], path: Path, title: str) -> None
                     time = cell["swing_up_time_median"]
                     text = f"{100 * cell['success_rate']:.0f}%\n" + ("-" if math.isnan(time) else f"{time:.2f}s")
                     axis.text(j, i, text, ha="center", va="center", fontsize=6)
-    figure.colorbar(image, ax=list(axes), label="success rate (%)", shrink=0.6)
+    figure.colorbar(image, ax=list(axes), label="success rate (%)", shrink=0.5)
     figure.suptitle(title, fontsize=10)
     with atomic_path(path) as temporary:
         figure.savefig(temporary, dpi=110)
@@ -192,7 +192,7 @@ def plot_heatmap(rows: Sequence[dict[str, Any]], path: Path, title: str) -> None
 
 def _sensor_label(row: dict[str, Any]) -> str:
     counts = row["counts_per_revolution"]
-    return f"{counts if counts else 'ideal'} counts, noise {row['angle_noise_std']:g} rad"
+    return f"{f'{counts} counts/rev' if counts else 'ideal angles'}, noise {row['angle_noise_std']:g} rad"
 
 
 def _grid(
