@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: train test lint bench-sim bench-train clean reference
+.PHONY: train test lint bench-sim bench-train clean reference toolchain firmware flash
 
 # torch first and pinned: this release is on the machine's disk as a CPU build,
 # a bare `torch` resolved by pip would pull a multi-GB CUDA build.
@@ -33,8 +33,23 @@ lint: $(STAMP)
 	$(BIN)/ruff check rip_torchrl tests benchmarks
 	$(BIN)/ruff format --check rip_torchrl tests benchmarks
 
-test: $(STAMP) lint
+test: $(STAMP) toolchain lint
 	$(BIN)/python -m pytest -q
+
+# Cross-compiler, newlib and QEMU for the firmware and its tests; installed only when missing (CI runs as root).
+toolchain:
+	@if command -v arm-none-eabi-gcc >/dev/null && command -v qemu-system-arm >/dev/null; then :; else \
+		apt-get update && apt-get install -y --no-install-recommends \
+			gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm; fi
+
+# Firmware images for QEMU and the STM32F4 board, both policy precisions; prints flash/RAM, fails above budget.
+firmware: $(STAMP) toolchain
+	$(MAKE) -C firmware PYTHON=$(abspath $(BIN)/python) all
+	$(MAKE) -C firmware PYTHON=$(abspath $(BIN)/python) PRECISION=q8 all
+
+# Build and flash the board (FLASH_ARGS="--tool pyocd", "--dry-run", "--target qemu", ...; see docs/firmware.md).
+flash: $(STAMP) toolchain
+	$(BIN)/rip-flash $(FLASH_ARGS)
 
 bench-sim: $(STAMP)
 	$(BIN)/python benchmarks/bench_sim.py --update BENCHMARKS.md
