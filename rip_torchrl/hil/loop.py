@@ -121,11 +121,11 @@ class HilSession:
         initial_state: Tensor,
         steps: int | None = None,
         stop_on_termination: bool = True,
-        voltage_override: Callable[[int], float | None] | None = None,
+        voltage_override: Callable[[int, Tensor], float | None] | None = None,
     ) -> HilEpisode:
         """Reset and arm the firmware, then run `steps` (default: the env's episode length) periods from
         `initial_state` [5]. The episode ends when the arm leaves its travel, as in the env, unless
-        `stop_on_termination` is False. `voltage_override(step)` may replace the firmware's voltage
+        `stop_on_termination` is False. `voltage_override(step, state)` may replace the firmware's voltage
         (a disturbance that drives the arm past its limit, for the safety path)."""
         env = self.env
         steps = env.max_steps if steps is None else steps
@@ -139,7 +139,7 @@ class HilSession:
             action, telemetry, step_faults = self.exchange(step, state)
             faults += step_faults
             voltage = action.voltage
-            if voltage_override is not None and (override := voltage_override(step)) is not None:
+            if voltage_override is not None and (override := voltage_override(step, state)) is not None:
                 voltage = override
             state = env.simulator.step(state, torch.tensor(voltage, dtype=env.state_dtype), env.coefficients)
             states.append(state)

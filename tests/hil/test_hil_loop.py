@@ -73,7 +73,7 @@ def test_arm_past_its_limit_latches_fault_and_zero_volts(firmware, plant_env):
     max_voltage = plant_env.plant.motor.max_voltage
     start = torch.tensor([0.0, np.pi, 0.0, 0.0, 0.0])
 
-    def disturbance(step: int) -> float | None:
+    def disturbance(step: int, state: torch.Tensor) -> float | None:
         # Push out past the limit (step ~47 on seed_rip), pull back inside, then leave it to the firmware.
         return max_voltage if step < 30 else -max_voltage if step < 70 else None
 

@@ -1,0 +1,129 @@
+"""`rip-hil`: hardware-in-the-loop under QEMU. Builds the firmware (QEMU board, chosen policy precision),
+boots it, runs the Python plant in lock-step with it over the serial link from seeded resets, and writes
+what `rip-eval` writes for a pure-simulation run, plus the raw trajectories:
+
+    rip-hil --episodes 5 --seed 0 --precision q8 --out outputs/hil plant=seed_rip
+    rip-hil --fault-demo                 # drive the arm past its limit: FAULT latched, 0 V
+
+Output dir: `metrics.json` (Table III metrics, rip-eval's format), `trajectories.png`, `trajectories.npz`
+(states [N, T+1, 5], observations [N, T, 7] as the firmware computed them, actions, voltages, valid,
+terminated, period). Positional arguments are Hydra overrides of the plant/env config (on top of
+env=sim2real, whose encoders and velocity filter the firmware is built for).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from rip_torchrl.config import ConfigError
+from rip_torchrl.envs.factory import make_base_env
+from rip_torchrl.evaluation.files import atomic_path, write_json
+from rip_torchrl.evaluation.metrics import aggregate
+from rip_torchrl.evaluation.plots import plot_trajectories
+from rip_torchrl.evaluation.report import format_table, metrics_payload
+from rip_torchrl.evaluation.rollout import Trajectories
+from rip_torchrl.hil.build import PRECISIONS, BuildError, build_image
+from rip_torchrl.hil.constants import FirmwareConstants, firmware_config
+from rip_torchrl.hil.link import LinkError
+from rip_torchrl.hil.loop import HilError, HilSession, check_firmware, trajectories
+from rip_torchrl.hil.protocol import Fault, State
+from rip_torchrl.hil.qemu import QemuFirmware
+from rip_torchrl.plant.params import PlantConfigError
+
+
+def seeded_resets(cfg, episodes: int, seed: int) -> torch.Tensor:
+    """The initial states [N, 5] that `rip-eval` (run_episodes) draws for N episodes with `seed`."""
+    return make_base_env(cfg, batch_size=(episodes,), seed=seed).reset()["state"]
+
+
+def save_trajectories(trajectory: Trajectories, path: Path) -> None:
+    with atomic_path(path) as temporary:
+        np.savez(temporary, period=trajectory.period, states=trajectory.states.numpy(),
+                 observations=trajectory.observations.numpy(), actions=trajectory.actions.numpy(),
+                 voltages=trajectory.voltages.numpy(), valid=trajectory.valid.numpy(),
+                 terminated=trajectory.terminated.numpy())  # fmt: skip
+
+
+def run_fault_demo(session: HilSession) -> None:
+    """Full voltage from the host until the arm is past its limit, then the firmware's own output."""
+    env = session.env
+    limit, max_voltage = env.plant.arm.limit, env.plant.motor.max_voltage
+    crossed: list[int] = []
+
+    def disturbance(step: int, state: torch.Tensor) -> float | None:
+        if not crossed and state[0].abs() > limit:
+            crossed.append(step)
+        return None if crossed else max_voltage
+
+    episode = session.run_episode(torch.tensor([0.0, np.pi, 0.0, 0.0, 0.0]), steps=200, stop_on_termination=False,
+                                  voltage_override=disturbance)  # fmt: skip
+    for report in episode.faults:
+        print(
+            f"FAULT {Fault(report.faults)!r} at step {report.step}, arm {report.arm_angle:.4f} rad (limit {limit:.4f})"
+        )
+    faulted = (episode.firmware_states == State.FAULT).nonzero()
+    if not len(faulted):
+        raise HilError("the firmware did not fault although the arm left its travel")
+    first = int(faulted[0])
+    after = episode.voltages[first:]
+    print(f"firmware in FAULT from step {first} to the end ({len(after)} steps), "
+          f"max |voltage| since {after.abs().max().item():.3g} V")  # fmt: skip
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="rip-hil", description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=5)
+    parser.add_argument("--seed", type=int, default=0, help="seed of the resets (the same resets as rip-eval's)")
+    parser.add_argument("--steps", type=int, default=None, help="steps per episode (default: the env's, 1000)")
+    parser.add_argument("--precision", choices=PRECISIONS, default="f32", help="policy build: float or int8")
+    parser.add_argument(
+        "--policy-dir",
+        type=Path,
+        default=None,
+        help="rip_policy.h and sources (default: export/reference, else a random actor)",
+    )
+    parser.add_argument("--elf", type=Path, default=None, help="a prebuilt QEMU image instead of building one")
+    parser.add_argument("--out", type=Path, default=Path("outputs/hil"), help="output directory")
+    parser.add_argument("--fault-demo", action="store_true", help="show the arm-limit fault path and exit")
+    parser.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. plant=qube_servo2")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    try:
+        cfg = firmware_config(args.overrides)
+        constants = FirmwareConstants.from_config(cfg)
+        elf = args.elf or build_image("qemu", args.precision, args.policy_dir, args.overrides)
+        env = make_base_env(cfg, seed=args.seed)
+        with QemuFirmware(elf) as firmware:
+            check_firmware(firmware.ready, constants)
+            session = HilSession(firmware.link, firmware.ready, env, seed=args.seed)
+            if args.fault_demo:
+                run_fault_demo(session)
+                return
+            steps = args.steps or env.max_steps
+            episodes = []
+            for index, state in enumerate(seeded_resets(cfg, args.episodes, args.seed)):
+                episodes.append(session.run_episode(state, steps=steps))
+                print(f"episode {index}: {episodes[-1].steps} steps, faults {[f.faults for f in episodes[-1].faults]}")
+            counters = firmware.link.counters
+        trajectory = trajectories(episodes, env.period, steps)
+        per_episode = trajectory.metrics()
+        title = f"rip-hil: {elf.name} ({args.precision}) in QEMU on {env.plant.name}, {args.episodes} episodes"
+        print(format_table(aggregate(per_episode), title))
+        header = {"policy": f"firmware-{args.precision}", "path": str(elf), "plant": env.plant.name,
+                  "episodes": args.episodes, "seed": args.seed, "period": env.period,
+                  "link": {"frames_ok": counters.frames_ok, "dropped": counters.dropped}}  # fmt: skip
+        write_json(args.out / "metrics.json", metrics_payload(per_episode, trajectory.states[:, 0], header))
+        save_trajectories(trajectory, args.out / "trajectories.npz")
+        plot_trajectories(trajectory, args.out / "trajectories.png", highlight=0)
+        print(f"wrote {args.out}/metrics.json, trajectories.npz, trajectories.png")
+    except (BuildError, ConfigError, PlantConfigError, HilError, LinkError, FileNotFoundError) as error:
+        raise SystemExit(f"rip-hil: error: {error}") from None
+
+
+if __name__ == "__main__":
+    main()
