@@ -24,6 +24,12 @@ export:
   int8_tolerance: 0.03     # 99th percentile of |int8 action - float action|
   swing_up_time_tolerance: 0.1  # relative: each variant's median swing-up time vs the PyTorch actor's
   arm_optimization: [-O3, -funroll-loops]  # arm-none-eabi-gcc flags for the flash/RAM report
+  # The int8 model (docs/export.md): 8/8/nearest/false is the plain CMSIS-NN int8 scheme; the defaults keep
+  # the observation's dynamic range in the first layer and cut the int8 error of a trained actor ~8x.
+  input_bits: 12           # per-feature input codes (2..16)
+  first_layer_weight_bits: 16  # 8 or 16; every later layer has int8 weights and int8 activations
+  rounding: gptq           # nearest | gptq (error-compensating rounding on the calibration inputs)
+  equalize: true           # rescale hidden units to equal ranges before quantizing (same float function)
 
 hydra:
   output_subdir: null      # everything rip-export writes goes to `out`

@@ -182,19 +182,26 @@ def render_float_source(layers: Sequence[DenseLayer], constants: PolicyConstants
     return "".join(parts)
 
 
+def _c_int(bits: int) -> str:
+    return {8: "int8_t", 16: "int16_t"}[bits]
+
+
 def render_int8_source(model: QuantizedMLP, constants: PolicyConstants) -> str:
-    """`rip_policy_q8.c`: int8 weights, int32 folded biases, requantization and the Q15 tanh table."""
+    """`rip_policy_q8.c`: integer weights, int32 folded biases, requantization and the Q15 tanh table."""
+    input_type = _c_int(8 if model.input_bits <= 8 else 16)
+    code_max = model.input_code_max
     parts = [
         _banner(
             constants,
-            "Int8 policy: per-feature input quantization, int8 ReLU layers with int32 multiplier + shift\n"
-            " * requantization (CMSIS-NN single rounding), Q3.12 output through a Q15 tanh table.\n"
-            " * Bit-exact with rip_torchrl.export.quantize.QuantizedMLP.act.",
+            f"Int8 policy: per-feature {model.input_bits}-bit input codes, "
+            f"{model.layers[0].weight_bits}-bit first-layer weights, int8 weights and\n"
+            " * activations after it, int32 multiplier + shift requantization (CMSIS-NN single rounding),\n"
+            " * Q3.12 output through a Q15 tanh table. Bit-exact with rip_torchrl.export.quantize.QuantizedMLP.act.",
         ),
         f'#include "{HEADER_NAME}"\n',
         "#include <stdint.h>\n",
         "\n",
-        "/* obs[j] * INPUT_INV_SCALE[j] is the int8 code of feature j before rounding. */\n",
+        "/* obs[j] * INPUT_INV_SCALE[j] is the code of feature j before rounding. */\n",
         _array("float", "INPUT_INV_SCALE", model.input_inv_scale, _float_literal),
         "\n",
     ]
@@ -207,7 +214,7 @@ def render_int8_source(model: QuantizedMLP, constants: PolicyConstants) -> str:
             f" * input-major); bias with the input zero point ({layer.input_zero_point}) folded in; "
             "real ratio = multiplier * 2^(shift - 31). */\n"
         )
-        parts.append(_array("int8_t", f"W{index}", blocked_weights(layer.weight), _int_literal))
+        parts.append(_array(_c_int(layer.weight_bits), f"W{index}", blocked_weights(layer.weight), _int_literal))
         parts.append(_array("int32_t", f"B{index}", layer.folded_bias, _int_literal))
         parts.append(_array("int32_t", f"M{index}", layer.multiplier, _int_literal))
         parts.append(_array("int8_t", f"S{index}", layer.shift, _int_literal))
@@ -234,7 +241,7 @@ def render_int8_source(model: QuantizedMLP, constants: PolicyConstants) -> str:
         "\n"
         "float rip_policy_act(const float obs[RIP_POLICY_OBS_DIM])\n"
         "{\n"
-        "    int8_t obs_code[RIP_POLICY_OBS_DIM];\n"
+        f"    {input_type} obs_code[RIP_POLICY_OBS_DIM];\n"
     )
     for index, layer in enumerate(model.layers[:-1]):
         parts.append(f"    int8_t h{index}[{layer.weight.shape[0]}];\n")
@@ -247,8 +254,8 @@ def render_int8_source(model: QuantizedMLP, constants: PolicyConstants) -> str:
         "        if (v != v) {\n"
         "            v = 0.0f; /* NaN */\n"
         "        }\n"
-        f"        v = v > {INT8_MAX}.0f ? {INT8_MAX}.0f : (v < -{INT8_MAX}.0f ? -{INT8_MAX}.0f : v);\n"
-        "        obs_code[i] = (int8_t)(int32_t)(v >= 0.0f ? v + 0.5f : v - 0.5f);\n"
+        f"        v = v > {code_max}.0f ? {code_max}.0f : (v < -{code_max}.0f ? -{code_max}.0f : v);\n"
+        f"        obs_code[i] = ({input_type})(int32_t)(v >= 0.0f ? v + 0.5f : v - 0.5f);\n"
         "    }\n"
     )
     source = "obs_code"
@@ -269,7 +276,8 @@ def render_int8_source(model: QuantizedMLP, constants: PolicyConstants) -> str:
             at = _output_index(k)
             return f"        h{index}[{at}] = hidden_code(a{k}, M{index}[{at}], S{index}[{at}]);\n"
 
-        parts.append("\n" + _layer_loop(index, layer.weight.shape, ("int8_t", "int32_t"), source, store))
+        types = (_c_int(layer.weight_bits), "int32_t")
+        parts.append("\n" + _layer_loop(index, layer.weight.shape, types, source, store))
         source = f"h{index}"
     step_bits, step_mask, half_step = TANH_STEP_BITS, (1 << TANH_STEP_BITS) - 1, 1 << (TANH_STEP_BITS - 1)
     parts.append(

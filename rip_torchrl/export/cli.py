@@ -62,6 +62,10 @@ class ExportSettings:
     int8_tolerance: float
     swing_up_time_tolerance: float
     arm_optimization: tuple[str, ...]
+    input_bits: int
+    first_layer_weight_bits: int
+    rounding: str
+    equalize: bool
 
     def __post_init__(self) -> None:
         if self.observations < 1:
@@ -236,7 +240,14 @@ def run_export(cfg: DictConfig) -> dict[str, Any]:
     parity["onnx_vs_pytorch"] = error_stats(onnx_actor(observations), torch_action)
     checks.at_most("onnx_vs_pytorch.max_abs", parity["onnx_vs_pytorch"]["max_abs"], settings.parity_tolerance)
 
-    quantized = quantize_mlp(source.layers, observations)
+    quantized = quantize_mlp(
+        source.layers,
+        observations,
+        input_bits=settings.input_bits,
+        first_layer_weight_bits=settings.first_layer_weight_bits,
+        rounding=settings.rounding,
+        equalize=settings.equalize,
+    )
     quantized.save(out / INT8_MODEL_NAME)
     int8_actor = Int8Actor(out / INT8_MODEL_NAME)
     int8_action = int8_actor(observations)

@@ -1,17 +1,22 @@
 """Int8 post-training quantization of the actor MLP, in the integer scheme of CMSIS-NN and TFLite Micro.
 
-The scheme, layer by layer (`docs/export.md` has the derivation):
+The scheme, layer by layer (`docs/export.md` has the derivation and the measurements behind the choices):
 
 - Input: each observation feature j is quantized symmetrically on its own scale,
-  ``q_j = clamp(round_half_away(x_j * input_inv_scale_j), -127, 127)``, with the scale calibrated
-  from the largest |x_j| seen in closed-loop rollouts. The per-feature scales are folded into the first
-  layer's weights, so that layer sees integer inputs of unit scale (velocities of tens of rad/s and
-  sines of magnitude 1 share no common scale without losing the sines).
-- Weights: symmetric int8 per output channel (zero point 0, range +-127); biases int32 on the
-  accumulator's scale ``input_scale * weight_scale[o]``.
-- Hidden activations: int8 with zero point -128 and scale ``max(relu output) / 255`` (ReLU outputs
-  are non-negative, so all 256 codes are used). The zero point's contribution ``-zp * sum_j w[o, j]``
-  is folded into the bias, as CMSIS-NN's kernel sums do.
+  ``q_j = clamp(round_half_away(x_j * input_inv_scale_j), -Q, Q)`` with Q = 2^(input_bits - 1) - 1,
+  the scale calibrated from the largest |x_j| seen in closed-loop rollouts and folded into the first
+  layer's weight columns (velocities of tens of rad/s and sines of magnitude 1 share no common scale).
+- Weights: symmetric per output channel (zero point 0, range +-(2^(bits-1) - 1)): int8 for every
+  layer but the first, whose `first_layer_weight_bits` (16 by default) carry the observation's
+  wide dynamic range; biases int32 on the accumulator's scale ``input_scale * weight_scale[o]``.
+  The codes are rounded to nearest, or by GPTQ (``rounding="gptq"``): column by column, each rounding
+  error is compensated on the not yet rounded weights through the inverse Gram matrix of the layer's
+  calibration inputs, which minimizes the layer's output error on them.
+- Hidden activations: int8 with zero point -128 and scale ``max(relu output) / 255``. With
+  ``equalize=True`` the float network is first rescaled (ReLU is positively homogeneous: unit i of a
+  hidden layer divided by s_i, the next layer's column i multiplied by s_i) so every hidden unit spans
+  the same range, making the per-tensor activation scale as fine as a per-unit one. The zero point's
+  contribution ``-zp * sum_j w[o, j]`` is folded into the bias, as CMSIS-NN's kernel sums do.
 - Requantization: the real ratio ``input_scale * weight_scale[o] / output_scale`` as an int32
   multiplier in [2^30, 2^31) and a power-of-two shift; ``(acc * multiplier) >> (31 - shift)`` in
   64 bits with one rounding (half up), CMSIS-NN's ``arm_nn_requantize`` with
@@ -39,8 +44,12 @@ from onnx import TensorProto, helper, numpy_helper
 from rip_torchrl.evaluation.files import write_text
 from rip_torchrl.export.source import DenseLayer
 
-FORMAT = "rip_torchrl.int8_mlp/1"
+FORMAT = "rip_torchrl.int8_mlp/2"
 INT8_MAX = 127
+WEIGHT_DTYPES = {8: np.int8, 16: np.int16}
+ROUNDINGS = ("nearest", "gptq")
+QDQ_INT16_OPSET = 21  # QuantizeLinear/DequantizeLinear on int16
+GPTQ_DAMPING = 0.01  # of the mean diagonal of the Gram matrix: keeps its inverse well conditioned
 HIDDEN_ZERO_POINT = -128  # ReLU outputs: real 0 is the lowest code
 OUTPUT_FRACTION_BITS = 12  # Q3.12 pre-activation of the output layer
 OUTPUT_CODE_MAX = 32767
@@ -55,9 +64,9 @@ class QuantizationError(ValueError):
 
 @dataclass(frozen=True)
 class QuantizedLayer:
-    """One int8 layer. `output_scale`/`output_zero_point` are None for the last layer (Q3.12 output)."""
+    """One layer. `output_scale`/`output_zero_point` are None for the last layer (Q3.12 output)."""
 
-    weight: np.ndarray  # int8 [out, in]
+    weight: np.ndarray  # int8 (or int16 for a 16-bit first layer) [out, in]
     weight_scale: np.ndarray  # float64 [out]
     bias: np.ndarray  # int32 [out], on the scale input_scale * weight_scale, zero point not folded in
     input_scale: float
@@ -68,18 +77,36 @@ class QuantizedLayer:
     shift: np.ndarray  # int32 [out]: real ratio = multiplier * 2^(shift - 31)
 
     @property
+    def weight_bits(self) -> int:
+        return 8 * self.weight.dtype.itemsize
+
+    @property
     def folded_bias(self) -> np.ndarray:
         """The bias with the input zero point folded in: acc = folded_bias + sum_j w * q_j (int64 [out])."""
         return self.bias.astype(np.int64) - self.input_zero_point * self.weight.astype(np.int64).sum(axis=1)
 
+    def forward(self, codes: np.ndarray) -> np.ndarray:
+        """Input codes [N, in] -> output codes [N, out] (int64): int8 activations, or Q3.12 for the last layer."""
+        accumulator = codes.astype(np.int64) @ self.weight.astype(np.int64).T + self.folded_bias
+        _check_int32(accumulator, "accumulator")
+        requantized = requantize(accumulator, self.multiplier, self.shift)
+        if self.output_zero_point is None:
+            return np.clip(requantized, -OUTPUT_CODE_MAX, OUTPUT_CODE_MAX)
+        return np.clip(requantized + self.output_zero_point, self.output_zero_point, INT8_MAX)
+
 
 @dataclass(frozen=True)
 class QuantizedMLP:
-    """The quantized actor: per-feature input quantization, int8 layers, Q3.12 tanh table, Q15 action."""
+    """The quantized actor: per-feature input quantization, integer layers, Q3.12 tanh table, Q15 action."""
 
+    input_bits: int
     input_inv_scale: np.ndarray  # float32 [in]
     layers: tuple[QuantizedLayer, ...]
     tanh_table: np.ndarray  # int32 [TANH_TABLE_SIZE], Q15 values of tanh(k / 16)
+
+    @property
+    def input_code_max(self) -> int:
+        return (1 << (self.input_bits - 1)) - 1
 
     @property
     def layer_sizes(self) -> tuple[int, ...]:
@@ -87,24 +114,14 @@ class QuantizedMLP:
 
     # ------------------------------------------------------------- reference arithmetic
     def quantize_observation(self, observation: np.ndarray) -> np.ndarray:
-        """int32 [N, in] codes in [-127, 127]: float32 product, NaN -> 0, clamp, round half away from zero."""
-        scaled = np.asarray(observation, dtype=np.float32) * self.input_inv_scale
-        scaled = np.where(np.isnan(scaled), np.float32(0.0), scaled)
-        scaled = np.clip(scaled, np.float32(-INT8_MAX), np.float32(INT8_MAX))
-        rounded = np.where(scaled >= 0, scaled + np.float32(0.5), scaled - np.float32(0.5))
-        return rounded.astype(np.int32)  # the cast truncates toward zero, as C's
+        """int32 [N, in] input codes: float32 product, NaN -> 0, clamp to +-Q, round half away from zero."""
+        return quantize_inputs(observation, self.input_inv_scale, self.input_code_max)
 
     def output_codes(self, observation: np.ndarray) -> np.ndarray:
         """int32 [N, 1] Q15 action codes, exactly what `rip_policy_q8.c` computes."""
-        codes = self.quantize_observation(observation).astype(np.int64)
+        codes = self.quantize_observation(observation)
         for layer in self.layers:
-            accumulator = codes @ layer.weight.astype(np.int64).T + layer.folded_bias
-            _check_int32(accumulator, "accumulator")
-            requantized = requantize(accumulator, layer.multiplier, layer.shift)
-            if layer.output_zero_point is None:
-                codes = np.clip(requantized, -OUTPUT_CODE_MAX, OUTPUT_CODE_MAX)
-            else:
-                codes = np.clip(requantized + layer.output_zero_point, layer.output_zero_point, INT8_MAX)
+            codes = layer.forward(codes)
         return tanh_q15(codes, self.tanh_table).astype(np.int32)
 
     def act(self, observation: np.ndarray) -> np.ndarray:
@@ -115,11 +132,13 @@ class QuantizedMLP:
     def to_json(self) -> str:
         document = {
             "format": FORMAT,
+            "input_bits": self.input_bits,
             "input_inv_scale": [float(v) for v in self.input_inv_scale],
             "tanh_table_q15": [int(v) for v in self.tanh_table],
             "layers": [
                 {
                     "weight": layer.weight.astype(int).tolist(),
+                    "weight_bits": layer.weight_bits,
                     "weight_scale": [float(v) for v in layer.weight_scale],
                     "bias": layer.bias.astype(int).tolist(),
                     "input_scale": layer.input_scale,
@@ -152,6 +171,7 @@ class QuantizedMLP:
         try:
             layers = tuple(_layer_from_mapping(entry) for entry in document["layers"])
             model = cls(
+                input_bits=int(document["input_bits"]),
                 input_inv_scale=np.asarray(document["input_inv_scale"], dtype=np.float32),
                 layers=layers,
                 tanh_table=np.asarray(document["tanh_table_q15"], dtype=np.int32),
@@ -160,7 +180,10 @@ class QuantizedMLP:
             raise QuantizationError(f"{path}: missing key {error}") from None
         except (TypeError, ValueError) as error:
             raise QuantizationError(f"{path}: {error}") from None
-        model.check()
+        try:
+            model.check()
+        except QuantizationError as error:
+            raise QuantizationError(f"{path}: {error}") from None
         return model
 
     def check(self) -> None:
@@ -176,11 +199,16 @@ class QuantizedMLP:
             width = out_features
         if self.tanh_table.shape != (TANH_TABLE_SIZE,):
             raise QuantizationError(f"tanh_table_q15 must have {TANH_TABLE_SIZE} entries")
+        if not 2 <= self.input_bits <= 16:
+            raise QuantizationError(f"input_bits = {self.input_bits}: expected 2..16")
 
 
 def _layer_from_mapping(entry: dict[str, Any]) -> QuantizedLayer:
+    bits = int(entry["weight_bits"])
+    if bits not in WEIGHT_DTYPES:
+        raise ValueError(f"weight_bits = {bits}: expected one of {sorted(WEIGHT_DTYPES)}")
     return QuantizedLayer(
-        weight=np.asarray(entry["weight"], dtype=np.int8),
+        weight=np.asarray(entry["weight"], dtype=WEIGHT_DTYPES[bits]),
         weight_scale=np.asarray(entry["weight_scale"], dtype=np.float64),
         bias=np.asarray(entry["bias"], dtype=np.int32),
         input_scale=float(entry["input_scale"]),
@@ -214,6 +242,15 @@ def requantize(accumulator: np.ndarray, multiplier: np.ndarray, shift: np.ndarra
     return ((product >> (total_shift - 1)) + 1) >> 1
 
 
+def quantize_inputs(observation: np.ndarray, inv_scale: np.ndarray, code_max: int) -> np.ndarray:
+    """int32 codes of float32 observations, as the C code computes them (see `QuantizedMLP`)."""
+    scaled = np.asarray(observation, dtype=np.float32) * inv_scale.astype(np.float32)
+    scaled = np.where(np.isnan(scaled), np.float32(0.0), scaled)
+    scaled = np.clip(scaled, np.float32(-code_max), np.float32(code_max))
+    rounded = np.where(scaled >= 0, scaled + np.float32(0.5), scaled - np.float32(0.5))
+    return rounded.astype(np.int32)  # the cast truncates toward zero, as C's
+
+
 def tanh_table() -> np.ndarray:
     """Q15 tanh at k / 16, k = 0..128: the interpolation nodes over [0, 8]."""
     nodes = np.arange(TANH_TABLE_SIZE, dtype=np.float64) * (1 << TANH_STEP_BITS) / (1 << OUTPUT_FRACTION_BITS)
@@ -238,33 +275,109 @@ def _check_int32(values: np.ndarray, what: str) -> None:
 
 
 # ----------------------------------------------------------------- calibration
-def quantize_mlp(layers: tuple[DenseLayer, ...], calibration_observations: np.ndarray) -> QuantizedMLP:
-    """Post-training quantization of ReLU layers + final linear layer, ranges from the given observations."""
+def equalize_hidden_ranges(layers: tuple[DenseLayer, ...], observations: np.ndarray) -> tuple[DenseLayer, ...]:
+    """The same function with every hidden unit rescaled to the largest unit's range on `observations`.
+
+    Unit i of hidden layer k is divided by s_i = range_i / max range (row i and bias i of layer k),
+    and column i of layer k + 1 is multiplied by s_i; ReLU(x / s) = ReLU(x) / s for s > 0.
+    """
+    weights = [layer.weight.astype(np.float64) for layer in layers]
+    biases = [layer.bias.astype(np.float64) for layer in layers]
+    activation = np.asarray(observations, dtype=np.float64)
+    for index in range(len(layers) - 1):
+        activation = np.maximum(activation @ weights[index].T + biases[index], 0.0)
+        unit_range = activation.max(axis=0)
+        if unit_range.max() <= 0:
+            continue
+        # Units that never fire keep their scale: they carry nothing to equalize.
+        factor = np.where(unit_range > 0, unit_range / unit_range.max(), 1.0)
+        weights[index] /= factor[:, None]
+        biases[index] /= factor
+        weights[index + 1] *= factor[None, :]
+        activation /= factor
+    return tuple(DenseLayer(weight=w, bias=b) for w, b in zip(weights, biases, strict=True))
+
+
+def round_weights(
+    weight: np.ndarray, scale: np.ndarray, code_max: int, inputs: np.ndarray, rounding: str
+) -> np.ndarray:
+    """Integer weight codes [out, in] for `weight` on the per-row `scale`, rounded to nearest or by GPTQ.
+
+    GPTQ (Frantar et al. 2022): for each column j in turn, round it, then spread its rounding error over
+    the columns not yet rounded with the upper Cholesky factor U of H^-1, H = inputs^T inputs / N + damping,
+    which minimizes ||inputs @ (codes * scale - weight).T|| column by column.
+    """
+    if rounding == "nearest":
+        return np.clip(np.round(weight / scale[:, None]), -code_max, code_max)
+    gram = inputs.T @ inputs / len(inputs)
+    gram += GPTQ_DAMPING * max(float(np.mean(np.diag(gram))), 1e-12) * np.eye(len(gram))
+    upper = np.linalg.cholesky(np.linalg.inv(gram)).T
+    remaining = weight.astype(np.float64).copy()
+    codes = np.zeros_like(remaining)
+    for column in range(weight.shape[1]):
+        codes[:, column] = np.clip(np.round(remaining[:, column] / scale), -code_max, code_max)
+        error = (remaining[:, column] - codes[:, column] * scale) / upper[column, column]
+        remaining[:, column + 1 :] -= np.outer(error, upper[column, column + 1 :])
+    return codes
+
+
+def quantize_mlp(
+    layers: tuple[DenseLayer, ...],
+    calibration_observations: np.ndarray,
+    input_bits: int = 12,
+    first_layer_weight_bits: int = 16,
+    rounding: str = "gptq",
+    equalize: bool = True,
+) -> QuantizedMLP:
+    """Post-training quantization of ReLU layers + final linear layer, calibrated on the given observations.
+
+    Layers are quantized in order; each one's GPTQ inputs are the codes the already quantized layers
+    produce, so later layers compensate the earlier ones' errors where they can.
+    """
     observations = np.asarray(calibration_observations, dtype=np.float64)
-    if observations.ndim != 2 or observations.shape[1] != layers[0].weight.shape[1] or len(observations) == 0:
+    in_features = layers[0].weight.shape[1]
+    if observations.ndim != 2 or observations.shape[1] != in_features or len(observations) == 0:
         raise QuantizationError(
-            f"calibration observations must be [N, {layers[0].weight.shape[1]}] with N > 0, "
-            f"got {list(observations.shape)}"
+            f"calibration observations must be [N, {in_features}] with N > 0, got {list(observations.shape)}"
         )
     if not np.isfinite(observations).all():
         raise QuantizationError("calibration observations hold NaN or inf")
+    if rounding not in ROUNDINGS:
+        raise QuantizationError(f"rounding = {rounding!r}: expected one of {', '.join(ROUNDINGS)}")
+    if first_layer_weight_bits not in WEIGHT_DTYPES:
+        raise QuantizationError(f"first_layer_weight_bits = {first_layer_weight_bits}: expected 8 or 16")
+    input_code_max = (1 << (input_bits - 1)) - 1
+    # int32 accumulation of the first layer: |input code| * |weight code| * inputs must stay below 2^31.
+    first_code_max = (1 << (first_layer_weight_bits - 1)) - 1
+    if not 2 <= input_bits <= 16 or input_code_max * first_code_max * in_features >= 2**31:
+        raise QuantizationError(
+            f"input_bits = {input_bits} with {first_layer_weight_bits}-bit first-layer weights and {in_features} "
+            "inputs overflows the int32 accumulator (or is outside 2..16)"
+        )
+    if equalize:
+        layers = equalize_hidden_ranges(layers, observations)
     feature_range = np.abs(observations).max(axis=0)
     feature_range = np.where(feature_range > 0, feature_range, 1.0)
-    input_inv_scale = (INT8_MAX / feature_range).astype(np.float32)
+    input_inv_scale = (input_code_max / feature_range).astype(np.float32)
     # The scale the C code really applies is the inverse of the float32 constant it holds.
     feature_scale = 1.0 / input_inv_scale.astype(np.float64)
 
     activation = observations
+    codes = quantize_inputs(observations, input_inv_scale, input_code_max).astype(np.int64)
     input_scale, input_zero_point = 1.0, 0
     quantized: list[QuantizedLayer] = []
     for index, layer in enumerate(layers):
         last = index == len(layers) - 1
+        bits = first_layer_weight_bits if index == 0 else 8
+        code_max = (1 << (bits - 1)) - 1
         weight = layer.weight.astype(np.float64)
         if index == 0:
             weight = weight * feature_scale  # fold the per-feature input scales into the columns
         weight_range = np.abs(weight).max(axis=1)
-        weight_scale = np.where(weight_range > 0, weight_range / INT8_MAX, 1.0)
-        weight_codes = np.clip(np.round(weight / weight_scale[:, None]), -INT8_MAX, INT8_MAX).astype(np.int8)
+        weight_scale = np.where(weight_range > 0, weight_range / code_max, 1.0)
+        weight_codes = round_weights(
+            weight, weight_scale, code_max, (codes - input_zero_point).astype(np.float64), rounding
+        ).astype(WEIGHT_DTYPES[bits])
         accumulator_scale = input_scale * weight_scale
         bias_codes = np.round(layer.bias.astype(np.float64) / accumulator_scale)
         _check_int32(bias_codes, f"layer {index} bias")
@@ -294,20 +407,27 @@ def quantize_mlp(layers: tuple[DenseLayer, ...], calibration_observations: np.nd
             )
         )
         if not last:
+            codes = quantized[-1].forward(codes)
             input_scale, input_zero_point = output_scale, output_zero_point
-    model = QuantizedMLP(input_inv_scale=input_inv_scale, layers=tuple(quantized), tanh_table=tanh_table())
+    model = QuantizedMLP(
+        input_bits=input_bits, input_inv_scale=input_inv_scale, layers=tuple(quantized), tanh_table=tanh_table()
+    )
     model.check()
     return model
 
 
 # ----------------------------------------------------------------- QDQ ONNX
 def qdq_onnx(model: QuantizedMLP, opset: int, metadata: dict[str, str]) -> onnx.ModelProto:
-    """The quantized graph in ONNX QDQ form: float in, float out, int8 tensors between Quantize/Dequantize.
+    """The quantized graph in ONNX QDQ form: float in, float out, integer tensors between Quantize/Dequantize.
 
-    It holds the same int8 weights, int32 biases and activation scales as `model`; onnxruntime rounds
-    QuantizeLinear half to even, saturates inputs to -128 (the integer model to -127) and applies
-    tanh in float, so its actions differ from `QuantizedMLP.act` by up to a few int8 steps.
+    It holds the same weight codes, int32 biases and activation scales as `model`; onnxruntime rounds
+    QuantizeLinear half to even, saturates input codes at the int8/int16 limits (the integer model at
+    +-(2^(input_bits-1) - 1)), computes the layers in float on dequantized values and applies float
+    tanh, so its actions differ from `QuantizedMLP.act` by up to a few int8 steps. int16 tensors
+    (inputs above 8 bits, a 16-bit first layer) need opset 21, which the file then declares.
     """
+    wide = model.input_bits > 8 or any(layer.weight_bits > 8 for layer in model.layers)
+    opset = max(opset, QDQ_INT16_OPSET) if wide else opset
     nodes: list[onnx.NodeProto] = []
     initializers: list[onnx.TensorProto] = []
 
@@ -318,14 +438,14 @@ def qdq_onnx(model: QuantizedMLP, opset: int, metadata: dict[str, str]) -> onnx.
     inv_scale = constant("input_inv_scale", model.input_inv_scale.astype(np.float32))
     nodes.append(helper.make_node("Mul", ["observation", inv_scale], ["observation_scaled"]))
     unit = constant("unit_scale", np.asarray(1.0, dtype=np.float32))
-    zero = constant("zero_int8", np.asarray(0, dtype=np.int8))
+    zero = constant("input_zero", np.asarray(0, dtype=np.int16 if model.input_bits > 8 else np.int8))
     nodes.append(helper.make_node("QuantizeLinear", ["observation_scaled", unit, zero], ["observation_q"]))
     nodes.append(helper.make_node("DequantizeLinear", ["observation_q", unit, zero], ["layer0_input"]))
     current = "layer0_input"
     for index, layer in enumerate(model.layers):
         out_features = layer.weight.shape[0]
         weight_scale = constant(f"layer{index}_weight_scale", layer.weight_scale.astype(np.float32))
-        weight_zero = constant(f"layer{index}_weight_zero", np.zeros(out_features, dtype=np.int8))
+        weight_zero = constant(f"layer{index}_weight_zero", np.zeros(out_features, dtype=layer.weight.dtype))
         weight_q = constant(f"layer{index}_weight_q", layer.weight)
         nodes.append(
             helper.make_node(

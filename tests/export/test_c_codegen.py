@@ -63,7 +63,12 @@ def test_both_sources_build_warning_free_for_cortex_m4_within_the_weight_budget(
     int8_build = cortex_m4_footprint(exported / INT8_SOURCE_NAME, optimization)
     print(f"{' '.join(optimization)}: f32 {float_build.as_dict()}, q8 {int8_build.as_dict()}")
     assert float_build.rodata <= 19 * 1024, f"float weights {float_build.rodata} B > 19 KB"
-    assert int8_build.rodata <= 6 * 1024, f"int8 weights {int8_build.rodata} B > 6 KB"
+    # The budget is for weights (and biases); the rodata also holds the requantization
+    # multipliers and shifts, the input scales and the tanh table.
+    model = Int8Actor(exported).model
+    weight_bytes = sum(layer.weight.nbytes + layer.bias.nbytes for layer in model.layers)
+    assert weight_bytes <= 6 * 1024, f"int8 model weights + biases {weight_bytes} B > 6 KB"
+    assert int8_build.rodata <= weight_bytes + 1024, f"int8 rodata {int8_build.rodata} B"
     assert float_build.data == float_build.bss == int8_build.data == int8_build.bss == 0, "no static RAM"
 
 

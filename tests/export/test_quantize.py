@@ -3,20 +3,32 @@
 import json
 import math
 from fractions import Fraction
+from pathlib import Path
 
 import numpy as np
 import onnx
 import pytest
 
+from rip_torchrl.export.c_codegen import (
+    HEADER_NAME,
+    INT8_SOURCE_NAME,
+    PolicyConstants,
+    render_header,
+    render_int8_source,
+)
 from rip_torchrl.export.quantize import (
     QuantizationError,
     QuantizedMLP,
+    equalize_hidden_ranges,
+    quantize_mlp,
     quantize_multiplier,
     requantize,
+    round_weights,
     tanh_q15,
     tanh_table,
 )
-from rip_torchrl.export.runtime import Int8Actor, OnnxActor
+from rip_torchrl.export.runtime import CActor, Int8Actor, OnnxActor
+from rip_torchrl.export.source import dense_layers
 
 
 def test_multiplier_and_shift_represent_the_ratio_to_31_bits():
@@ -45,12 +57,14 @@ def test_table_tanh_is_monotonic_and_within_5e_4_of_tanh():
     assert np.all(np.diff(values) >= 0), "the table tanh must be monotonic"
 
 
-def test_weights_are_symmetric_int8_per_output_channel_and_biases_int32(exported):
+def test_weights_are_symmetric_per_output_channel_int8_after_the_first_layer_and_biases_int32(exported):
     model = Int8Actor(exported).model
-    for index, layer in enumerate(model.layers):
-        assert layer.weight.dtype == np.int8 and layer.bias.dtype == np.int32
-        assert np.all(np.abs(layer.weight.astype(int)).max(axis=1) == 127), f"layer {index}: a row misses +-127"
-        assert layer.weight.min() >= -127
+    assert model.layers[0].weight.dtype == np.int16, "default: 16-bit first layer (conf/export.yaml)"
+    assert all(layer.weight.dtype == np.int8 for layer in model.layers[1:])
+    for layer in model.layers:
+        code_max = np.iinfo(layer.weight.dtype).max
+        assert layer.bias.dtype == np.int32
+        assert layer.weight.min() >= -code_max
         assert layer.weight_scale.shape == (layer.weight.shape[0],)
         assert np.all((layer.multiplier >= 2**30) & (layer.multiplier.astype(np.int64) < 2**31))
     hidden = model.layers[:-1]
@@ -102,3 +116,60 @@ def test_qdq_onnx_holds_the_same_int8_tensors_and_runs_close_to_the_integer_mode
     difference = np.abs(qdq - reference.act(closed_loop_obs))
     print(f"QDQ ONNX vs integer reference: max {difference.max():.4f}")
     assert float(np.percentile(difference, 99)) <= 0.01, "QDQ rounding should differ by a few int8 steps at most"
+
+
+@pytest.fixture(scope="module")
+def float_layers(actor_network):
+    return dense_layers(actor_network, Path("actor.pt"))
+
+
+def test_plain_int8_scheme_uses_the_full_symmetric_range_of_every_row(float_layers, closed_loop_obs):
+    model = quantize_mlp(float_layers, closed_loop_obs, input_bits=8, first_layer_weight_bits=8,
+                         rounding="nearest", equalize=False)  # fmt: skip
+    assert model.quantize_observation(closed_loop_obs).max() == 127
+    for index, layer in enumerate(model.layers):
+        assert layer.weight.dtype == np.int8
+        assert np.all(np.abs(layer.weight.astype(int)).max(axis=1) == 127), f"layer {index}: a row misses +-127"
+
+
+def test_equalization_keeps_the_function_and_gives_every_hidden_unit_the_same_range(float_layers, closed_loop_obs):
+    equalized = equalize_hidden_ranges(float_layers, closed_loop_obs)
+    original, rescaled = closed_loop_obs.astype(np.float64), closed_loop_obs.astype(np.float64)
+    for index, (before, after) in enumerate(zip(float_layers, equalized, strict=True)):
+        original = original @ before.weight.T.astype(np.float64) + before.bias
+        rescaled = rescaled @ after.weight.T + after.bias
+        if index < len(float_layers) - 1:
+            original, rescaled = np.maximum(original, 0), np.maximum(rescaled, 0)
+            ranges = rescaled.max(axis=0)
+            firing = ranges > 0
+            np.testing.assert_allclose(ranges[firing], ranges.max(), rtol=1e-9)
+    np.testing.assert_allclose(rescaled, original, atol=1e-9)
+
+
+def test_gptq_rounding_has_a_smaller_layer_output_error_than_nearest(float_layers, closed_loop_obs):
+    inputs = np.maximum(closed_loop_obs.astype(np.float64) @ float_layers[0].weight.T + float_layers[0].bias, 0)
+    weight = float_layers[1].weight.astype(np.float64)
+    scale = np.abs(weight).max(axis=1) / 127
+    errors = {}
+    for rounding in ("nearest", "gptq"):
+        codes = round_weights(weight, scale, 127, inputs, rounding)
+        assert np.abs(codes).max() <= 127 and np.array_equal(codes, np.round(codes))
+        errors[rounding] = float(np.sqrt(np.mean((inputs @ (codes * scale[:, None] - weight).T) ** 2)))
+    print(f"layer 1 output RMS error: nearest {errors['nearest']:.3g}, gptq {errors['gptq']:.3g}")
+    assert errors["gptq"] < 0.8 * errors["nearest"], errors
+
+
+@pytest.mark.parametrize(
+    "settings",
+    [
+        {"input_bits": 8, "first_layer_weight_bits": 8, "rounding": "nearest", "equalize": False},
+        {"input_bits": 16, "first_layer_weight_bits": 8, "rounding": "gptq", "equalize": True},
+    ],
+)
+def test_other_integer_settings_stay_bit_exact_in_c(tmp_path, float_layers, closed_loop_obs, settings):
+    model = quantize_mlp(float_layers, closed_loop_obs, **settings)
+    constants = PolicyConstants("seed_rip", 0.005, 24.0, "0" * 64)
+    (tmp_path / HEADER_NAME).write_text(render_header(model.layer_sizes, constants))
+    (tmp_path / INT8_SOURCE_NAME).write_text(render_int8_source(model, constants))
+    c_actions = CActor(tmp_path / INT8_SOURCE_NAME, cache_dir=tmp_path / "cache")(closed_loop_obs)
+    assert np.array_equal(c_actions, model.act(closed_loop_obs)), settings
