@@ -28,7 +28,7 @@ from rip_torchrl.export.quantize import (
     tanh_table,
 )
 from rip_torchrl.export.runtime import CActor, Int8Actor, OnnxActor
-from rip_torchrl.export.source import dense_layers
+from rip_torchrl.export.source import DenseLayer, dense_layers
 
 
 def test_multiplier_and_shift_represent_the_ratio_to_31_bits():
@@ -173,3 +173,22 @@ def test_other_integer_settings_stay_bit_exact_in_c(tmp_path, float_layers, clos
     (tmp_path / INT8_SOURCE_NAME).write_text(render_int8_source(model, constants))
     c_actions = CActor(tmp_path / INT8_SOURCE_NAME, cache_dir=tmp_path / "cache")(closed_loop_obs)
     assert np.array_equal(c_actions, model.act(closed_loop_obs)), settings
+
+
+def test_default_scheme_keeps_a_high_gain_actor_within_0_03(float_layers, closed_loop_obs):
+    """Trained TD3 actors are steep (a 60k-frame one measured 0.23 with the plain scheme, 0.028 with the
+    default); doubling every layer of the random actor gives a comparable network."""
+    steep = tuple(DenseLayer(weight=layer.weight * 2, bias=layer.bias * 2) for layer in float_layers)
+    reference = closed_loop_obs.astype(np.float64)
+    for index, layer in enumerate(steep):
+        reference = reference @ layer.weight.T.astype(np.float64) + layer.bias
+        reference = np.maximum(reference, 0) if index < len(steep) - 1 else np.tanh(reference)
+    plain = quantize_mlp(steep, closed_loop_obs, input_bits=8, first_layer_weight_bits=8,
+                         rounding="nearest", equalize=False)  # fmt: skip
+    p99 = {
+        name: float(np.percentile(np.abs(model.act(closed_loop_obs) - reference), 99))
+        for name, model in (("plain", plain), ("default", quantize_mlp(steep, closed_loop_obs)))
+    }
+    print(f"steep actor, p99 |int8 - float|: {p99}")
+    assert p99["default"] <= 0.03, p99
+    assert p99["default"] < 0.5 * p99["plain"], p99
