@@ -59,8 +59,11 @@ BUILD_KEY := $(abspath $(POLICY_DIR)) $(PRECISION) $(CONFIG)
 	@echo '$(BUILD_KEY)' | cmp -s - $@ || echo '$(BUILD_KEY)' > $@
 all: qemu stm32f4
 
+# The size check runs on every build, so `make` always prints flash/RAM and fails while over budget.
 qemu: $(QEMU_DIR)/firmware.elf
+	@tools/size_budget.sh $< $(FLASH_BUDGET) $(RAM_BUDGET)
 stm32f4: $(STM32_DIR)/firmware.elf $(STM32_DIR)/firmware.hex
+	@tools/size_budget.sh $< $(FLASH_BUDGET) $(RAM_BUDGET)
 harnesses: $(HOST_DIR)/harness $(HOST_DIR)/fuzz $(QEMU_DIR)/harness.elf
 plugin: $(BUILD)/insn_count.so
 check: host-test qemu-test
@@ -76,14 +79,12 @@ $(QEMU_DIR)/firmware.elf: $(CORE) boards/qemu/board.c boards/qemu/vectors.c boar
 	$(ARM_CC) $(ARM_FLAGS) $(INCLUDES) $(ARM_LINK) -Tboards/qemu/mps2_an386.ld -o $@ \
 		$(CORE) boards/qemu/board.c boards/qemu/vectors.c boards/common/startup.c $(POLICY_SOURCE) \
 		--specs=nano.specs --specs=nosys.specs -lm -Wl,-Map=$(@:.elf=.map)
-	tools/size_budget.sh $@ $(FLASH_BUDGET) $(RAM_BUDGET)
 
 $(STM32_DIR)/firmware.elf: $(CORE) boards/stm32f4/board.c boards/common/startup.c $(POLICY_SOURCE) $(CONSTANTS) $(STM32_DIR)/build.key $(wildcard core/*.h boards/common/* boards/stm32f4/*.h)
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_FLAGS) $(INCLUDES) $(ARM_LINK) -Tboards/stm32f4/stm32f446re.ld -o $@ \
 		$(CORE) boards/stm32f4/board.c boards/common/startup.c $(POLICY_SOURCE) \
 		--specs=nano.specs --specs=nosys.specs -lm -Wl,-Map=$(@:.elf=.map)
-	tools/size_budget.sh $@ $(FLASH_BUDGET) $(RAM_BUDGET)
 
 $(STM32_DIR)/firmware.hex: $(STM32_DIR)/firmware.elf
 	arm-none-eabi-objcopy -O ihex $< $@

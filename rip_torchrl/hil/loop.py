@@ -82,6 +82,7 @@ class HilSession:
         self.env = env
         self.generator = torch.Generator().manual_seed(seed)
         self.resolution = env.sensors.resolution
+        self.telemetry_sink: Callable[[Telemetry], None] | None = None  # e.g. rip-monitor's printer
         self._expect(self.link.command(Command.MODE, Mode.HIL), "MODE HIL")
         self._expect(self.link.command(Command.TELEMETRY, 1), "TELEMETRY 1")
 
@@ -112,6 +113,8 @@ class HilSession:
                 action = message
             elif isinstance(message, Telemetry) and message.step == step:
                 telemetry = message
+                if self.telemetry_sink is not None:
+                    self.telemetry_sink(message)
             elif isinstance(message, FaultReport):
                 faults.append(message)
         return action, telemetry, faults

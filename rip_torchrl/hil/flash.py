@@ -1,0 +1,99 @@
+"""`rip-flash`: build the firmware and flash it to a NUCLEO-F446RE with OpenOCD or pyOCD, or boot it in QEMU.
+
+    rip-flash                                   # build stm32f4 (f32 policy), flash with OpenOCD over ST-LINK
+    rip-flash --tool pyocd --precision q8       # int8 policy, flash with pyOCD
+    rip-flash --dry-run                         # print the exact build and flash commands, run nothing
+    rip-flash --target qemu --port 5555         # boot in QEMU; then: rip-monitor socket://127.0.0.1:5555
+
+Positional arguments are Hydra overrides for the constants header (plant=..., env.sensors....).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import shutil
+import subprocess
+from collections.abc import Sequence
+from pathlib import Path
+
+from rip_torchrl.hil.build import PRECISIONS, BuildError, image_path, make_command, run_make
+from rip_torchrl.hil.link import LinkError, SerialLink
+from rip_torchrl.hil.protocol import Board, Ready
+from rip_torchrl.hil.qemu import READY_TIMEOUT, free_tcp_port, qemu_command
+
+OPENOCD_BOARD = "board/st_nucleo_f4.cfg"  # ST-LINK/V2-1 + stm32f4x target, shipped with OpenOCD
+PYOCD_TARGET = "stm32f446retx"
+INSTALL_HINTS = {"openocd": "apt-get install openocd", "pyocd": "pip install pyocd"}
+
+
+def flash_command(tool: str, elf: Path) -> list[str]:
+    """The exact command that writes `elf` to the board, verifies it and resets the MCU."""
+    if tool == "openocd":
+        return ["openocd", "-f", OPENOCD_BOARD, "-c", f"program {elf} verify reset exit"]
+    if tool == "pyocd":
+        return ["pyocd", "flash", "--target", PYOCD_TARGET, str(elf.with_suffix(".hex"))]
+    raise BuildError(f"tool = {tool!r}: expected openocd or pyocd")
+
+
+def boot_qemu(elf: Path, port: int) -> None:
+    """Boot `elf` in QEMU with UART0 on `port`, show its READY frame, then serve the port until QEMU exits."""
+    command = qemu_command(elf, port)
+    print(" ".join(shlex.quote(part) for part in command), flush=True)
+    process = subprocess.Popen(command, stdin=subprocess.DEVNULL)
+    try:
+        with SerialLink.open(f"socket://127.0.0.1:{port}", connect_timeout=READY_TIMEOUT) as link:
+            ready = link.wait_for(Ready, READY_TIMEOUT, keep_others=False)
+        print(
+            f"READY board={Board(ready.board).name} policy={'q8' if ready.policy_kind else 'f32'} "
+            f"counts/rev={ready.counts_per_revolution} Ts={ready.period_us}us config=0x{ready.config_id:08x}"
+        )
+        print(f"serving on socket://127.0.0.1:{port} (rip-monitor socket://127.0.0.1:{port}); Ctrl-C stops QEMU",
+              flush=True)  # fmt: skip
+        process.wait()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if process.poll() is None:
+            process.terminate()
+            process.wait()
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="rip-flash", description=__doc__.splitlines()[0])
+    parser.add_argument("--target", choices=("stm32f4", "qemu"), default="stm32f4")
+    parser.add_argument("--tool", choices=("openocd", "pyocd"), default="openocd")
+    parser.add_argument("--precision", choices=PRECISIONS, default="f32")
+    parser.add_argument("--policy-dir", type=Path, default=None, help="default: export/reference, else a random actor")
+    parser.add_argument("--port", type=int, default=None, help="QEMU's TCP serial port (default: a free one)")
+    parser.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
+    parser.add_argument("overrides", nargs="*", help="Hydra overrides for the constants header")
+    args = parser.parse_args(argv)
+    try:
+        elf = image_path(args.target, args.precision)
+        goals = [args.target] if args.target == "qemu" else ["stm32f4"]
+        build = make_command(goals, args.precision, args.policy_dir, args.overrides)
+        if args.target == "qemu":
+            run = qemu_command(elf, args.port or free_tcp_port())
+        else:
+            run = flash_command(args.tool, elf)
+        if args.dry_run:
+            print(" ".join(shlex.quote(part) for part in build))
+            print(" ".join(shlex.quote(part) for part in run))
+            return
+        print(run_make(goals, args.precision, args.policy_dir, args.overrides).strip().splitlines()[-1])
+        if args.target == "qemu":
+            boot_qemu(elf, args.port or free_tcp_port())
+            return
+        if shutil.which(run[0]) is None:
+            raise BuildError(f"{run[0]} not found: install it ({INSTALL_HINTS[run[0]]}) or use --tool")
+        print(" ".join(shlex.quote(part) for part in run), flush=True)
+        result = subprocess.run(run)
+        if result.returncode != 0:
+            raise BuildError(f"{run[0]} failed with exit status {result.returncode} (is the board connected?)")
+    except (BuildError, LinkError, FileNotFoundError) as error:
+        raise SystemExit(f"rip-flash: error: {error}") from None
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,163 @@
+"""`rip-monitor`: stream the firmware's telemetry as CSV lines and plot it.
+
+    rip-monitor /dev/ttyACM0 --arm --duration 10 --plot telemetry.png   # the board, running from its encoders
+    rip-monitor socket://127.0.0.1:5555                                 # a firmware booted by rip-flash --target qemu
+    rip-monitor --qemu --steps 1000 --plot telemetry.png                # boot QEMU, plant in the loop, stream
+
+Each telemetry frame prints one line: step, state, faults, the eq. 16 observation, action, voltage, and the
+duration of the previous control step on the target (us). Fault reports and command replies print as
+comment lines (#). `--csv` also writes the lines to a file; `--plot` saves angles, velocities and voltage.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+import torch
+
+from rip_torchrl.envs.factory import make_base_env
+from rip_torchrl.evaluation.files import write_text
+from rip_torchrl.hil.build import PRECISIONS, BuildError, build_image
+from rip_torchrl.hil.constants import firmware_config
+from rip_torchrl.hil.link import DEFAULT_BAUDRATE, LinkError, SerialLink
+from rip_torchrl.hil.loop import HilSession
+from rip_torchrl.hil.protocol import Command, Fault, FaultReport, State, Status, Telemetry
+from rip_torchrl.hil.qemu import QemuFirmware
+
+COLUMNS = ("step", "state", "faults", "sin_theta", "cos_theta", "dtheta", "sin_phi", "cos_phi", "dphi", "u_prev",
+           "action", "voltage", "step_us")  # fmt: skip
+
+
+def telemetry_row(message: Telemetry) -> str:
+    values = (message.step, message.state, message.faults, *message.observation, message.action, message.voltage,
+              message.step_us)  # fmt: skip
+    return ",".join(f"{value:.6g}" if isinstance(value, float) else str(value) for value in values)
+
+
+def describe(message: FaultReport | Status) -> str:
+    if isinstance(message, FaultReport):
+        return f"# FAULT {Fault(message.faults)!r} at step {message.step}, arm {message.arm_angle:.4f} rad"
+    return (f"# STATUS state={State(message.state).name} faults={Fault(message.faults)!r} accepted={message.accepted} "
+            f"frames_ok={message.frames_ok} crc={message.crc_errors} truncated={message.truncated} "
+            f"oversized={message.oversized} unknown={message.unknown}")  # fmt: skip
+
+
+class Recorder:
+    """Prints telemetry lines as they arrive and keeps them for the CSV file and the plot."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self.stream = stream
+        self.rows: list[Telemetry] = []
+        print(",".join(COLUMNS), file=stream, flush=True)
+
+    def __call__(self, message: Telemetry | FaultReport | Status) -> None:
+        if isinstance(message, Telemetry):
+            self.rows.append(message)
+            print(telemetry_row(message), file=self.stream, flush=True)
+        else:
+            print(describe(message), file=self.stream, flush=True)
+
+    def csv(self) -> str:
+        return "\n".join([",".join(COLUMNS), *map(telemetry_row, self.rows)]) + "\n"
+
+    def plot(self, path: Path, period: float) -> None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        from rip_torchrl.evaluation.files import atomic_path
+
+        observation = np.array([row.observation for row in self.rows]).reshape(-1, 7)
+        time_s = np.array([row.step for row in self.rows]) * period
+        figure, axes = plt.subplots(3, 1, sharex=True, figsize=(8, 7))
+        axes[0].plot(time_s, np.arctan2(observation[:, 0], observation[:, 1]), label="theta (arm)")
+        axes[0].plot(time_s, np.arctan2(observation[:, 3], observation[:, 4]), label="phi (pendulum)")
+        axes[0].set_ylabel("angle (rad)")
+        axes[1].plot(time_s, observation[:, 2], label="dtheta")
+        axes[1].plot(time_s, observation[:, 5], label="dphi")
+        axes[1].set_ylabel("velocity estimate (rad/s)")
+        axes[2].plot(time_s, [row.voltage for row in self.rows])
+        axes[2].set_ylabel("voltage (V)")
+        axes[2].set_xlabel("time (s)")
+        for axis in axes[:2]:
+            axis.legend(loc="upper right")
+        figure.tight_layout()
+        with atomic_path(path) as temporary:
+            figure.savefig(temporary)
+        plt.close(figure)
+
+
+def stream_port(link: SerialLink, recorder: Recorder, duration: float, rate: int, arm: bool) -> None:
+    """Ask for telemetry every `rate`-th step (optionally ARM), then record for `duration` s (inf: until Ctrl-C)."""
+    recorder(link.command(Command.TELEMETRY, rate))
+    if arm:
+        recorder(link.command(Command.ARM))
+    give_up = time.monotonic() + duration
+    while time.monotonic() < give_up:
+        message = link.receive(timeout=min(0.5, max(0.0, give_up - time.monotonic())))
+        if isinstance(message, Telemetry | FaultReport | Status):
+            recorder(message)
+
+
+def stream_qemu(recorder: Recorder, precision: str, steps: int, seed: int, overrides: Sequence[str]) -> float:
+    """Boot the QEMU build and run one HIL episode from a seeded reset, streaming its telemetry."""
+    cfg = firmware_config(overrides)
+    env = make_base_env(cfg, seed=seed)
+    with QemuFirmware(build_image("qemu", precision, config=overrides)) as firmware:
+        session = HilSession(firmware.link, firmware.ready, env, seed=seed)
+        session.telemetry_sink = recorder
+        episode = session.run_episode(env.reset()["state"], steps=steps)
+        for report in episode.faults:
+            recorder(report)
+    return env.period
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="rip-monitor", description=__doc__.splitlines()[0])
+    parser.add_argument("url", nargs="?", help="serial port or pyserial URL (/dev/ttyACM0, socket://host:port)")
+    parser.add_argument("--qemu", action="store_true", help="boot the firmware in QEMU with the plant in the loop")
+    parser.add_argument("--baudrate", type=int, default=DEFAULT_BAUDRATE)
+    parser.add_argument("--rate", type=int, default=1, help="telemetry every n-th control step (1..255)")
+    parser.add_argument("--arm", action="store_true", help="send ARM after connecting (board mode)")
+    parser.add_argument("--duration", type=float, default=math.inf, help="seconds to record (default: until Ctrl-C)")
+    parser.add_argument("--steps", type=int, default=1000, help="--qemu: control steps to run")
+    parser.add_argument("--seed", type=int, default=0, help="--qemu: seed of the reset")
+    parser.add_argument("--precision", choices=PRECISIONS, default="f32", help="--qemu: policy build")
+    parser.add_argument("--period", type=float, default=0.005, help="control period for the plot's time axis (s)")
+    parser.add_argument("--csv", type=Path, default=None, help="also write the telemetry to this CSV file")
+    parser.add_argument("--plot", type=Path, default=None, help="save a plot of the telemetry (PNG)")
+    parser.add_argument("overrides", nargs="*", help="--qemu: Hydra overrides (plant=...)")
+    args = parser.parse_args(argv)
+    if not 1 <= args.rate <= 255:
+        parser.error(f"--rate {args.rate}: must be 1..255")
+    if bool(args.url) == args.qemu:
+        parser.error("give a serial port/URL or --qemu (one of them)")
+    torch.set_num_threads(1)
+    recorder = Recorder(sys.stdout)
+    period = args.period
+    try:
+        if args.qemu:
+            period = stream_qemu(recorder, args.precision, args.steps, args.seed, args.overrides)
+        else:
+            with SerialLink.open(args.url, args.baudrate) as link:
+                stream_port(link, recorder, args.duration, args.rate, args.arm)
+    except KeyboardInterrupt:
+        pass
+    except (BuildError, LinkError, FileNotFoundError) as error:
+        raise SystemExit(f"rip-monitor: error: {error}") from None
+    if args.csv:
+        write_text(args.csv, recorder.csv())
+    if args.plot and recorder.rows:
+        recorder.plot(args.plot, period)
+
+
+if __name__ == "__main__":
+    main()
