@@ -29,6 +29,7 @@ FLOAT_SOURCE_NAME = "rip_policy_f32.c"
 INT8_SOURCE_NAME = "rip_policy_q8.c"
 VALUES_PER_LINE = 8
 OUTPUT_BLOCK = 4  # outputs per pass over the inputs: each loaded input feeds four multiply-adds
+INPUT_UNROLL = 2  # inputs per pass of the inner loop
 
 
 @dataclass(frozen=True)
@@ -113,24 +114,35 @@ def blocked_weights(weight: np.ndarray) -> np.ndarray:
 
 
 def _layer_loop(index: int, shape: tuple[int, int], types: tuple[str, str], source: str, store) -> str:
-    """The loop of one layer over blocks of outputs; `store(k)` is the C that consumes accumulator `a<k>`."""
+    """The loop of one layer over blocks of outputs; `store(k)` is the C that consumes accumulator `a<k>`.
+
+    The input loop takes `INPUT_UNROLL` inputs per pass when their count allows (halving the loop
+    overhead at -O2); each accumulator still adds its products in input order.
+    """
     out_features, in_features = shape
     weight_type, accumulator_type = types
     block = block_size(out_features)
+    unroll = INPUT_UNROLL if in_features % INPUT_UNROLL == 0 else 1
     cast = f"({accumulator_type})" if weight_type != accumulator_type else ""
     accumulators = "".join(
         f"        {accumulator_type} a{k} = B{index}[o{f' + {k}' if k else ''}];\n" for k in range(block)
     )
-    products = "".join(f"            a{k} += {cast}w[{k}] * input;\n" for k in range(block))
+    inputs = "".join(
+        f"            const {accumulator_type} input{u} = {source}[i{f' + {u}' if u else ''}];\n" for u in range(unroll)
+    )
+    products = "".join(
+        f"            a{k} += {cast}w[{u * block + k}] * input{u};\n" for u in range(unroll) for k in range(block)
+    )
     stores = "".join(store(k) for k in range(block))
+    step = "++i" if unroll == 1 else f"i += {unroll}"
     return (
         f"    for (o = 0; o < {out_features}; o += {block}) {{\n"
         f"        const {weight_type} *w = &W{index}[o * {in_features}];\n"
         f"{accumulators}"
-        f"        for (i = 0; i < {in_features}; ++i) {{\n"
-        f"            const {accumulator_type} input = {source}[i];\n"
+        f"        for (i = 0; i < {in_features}; {step}) {{\n"
+        f"{inputs}"
         f"{products}"
-        f"            w += {block};\n"
+        f"            w += {block * unroll};\n"
         f"        }}\n"
         f"{stores}"
         f"    }}\n"
