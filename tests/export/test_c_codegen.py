@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from rip_torchrl.export.c_codegen import FLOAT_SOURCE_NAME, HEADER_NAME, INT8_SOURCE_NAME
+from rip_torchrl.export.cli import run_export
 from rip_torchrl.export.runtime import CActor, Int8Actor
 from rip_torchrl.export.toolchain import ToolchainError, cortex_m4_footprint
-from tests.export.conftest import SHORT_EPISODES, run_export_cli
+from tests.export.conftest import SHORT_EPISODES, export_config
 
 C_FILES = (HEADER_NAME, FLOAT_SOURCE_NAME, INT8_SOURCE_NAME)
 
@@ -83,13 +84,15 @@ def test_a_compiler_error_names_the_source(tmp_path, exported):
 
 
 def test_regenerating_from_the_same_checkpoint_gives_byte_identical_files(tmp_path, exported, actor_checkpoint):
-    result = run_export_cli(
-        f"checkpoint={actor_checkpoint}",
-        f"out={tmp_path}",
-        SHORT_EPISODES,
-        "export.observations=10000",
-        "export.validation_episodes=0",
+    # In process (the `exported` fixture ran the CLI): a fresh env, rollout, quantization and codegen.
+    run_export(
+        export_config(
+            f"checkpoint={actor_checkpoint}",
+            f"out={tmp_path}",
+            SHORT_EPISODES,
+            "export.observations=10000",
+            "export.validation_episodes=0",
+        )
     )
-    assert result.returncode == 0, result.stderr[-3000:]
     for name in (*C_FILES, "actor_int8.json", "actor.onnx", "actor_int8_qdq.onnx"):
         assert (tmp_path / name).read_bytes() == (exported / name).read_bytes(), f"{name} differs on re-export"
