@@ -40,6 +40,8 @@ COMMON_FLAGS := -std=c11 -Wall -Wextra -O2 -ffp-contract=off -ffunction-sections
 ARM_CC ?= arm-none-eabi-gcc
 ARM_FLAGS := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 $(COMMON_FLAGS) -Iboards/common
 ARM_LINK := -nostartfiles -Wl,--gc-sections -Lboards/common
+# The policy's fixed-bound loops pay for unrolling (the export issue's footprint report uses the same flags).
+POLICY_OPTIMIZATION ?= -O3 -funroll-loops
 HOST_CC ?= cc
 QEMU ?= qemu-system-arm
 QEMU_TEST_FLAGS := -machine mps2-an386 -nographic -monitor none -serial null \
@@ -71,31 +73,37 @@ check: host-test qemu-test
 $(CONSTANTS): ../rip_torchrl/hil/constants.py $(wildcard ../conf/plant/*.yaml) $(wildcard ../conf/env/*.yaml)
 	$(PYTHON) -m rip_torchrl.hil.constants --out $@ $(CONFIG)
 
-$(BUILD)/random_policy/rip_policy.h $(BUILD)/random_policy/rip_policy_f32.c $(BUILD)/random_policy/rip_policy_q8.c &:
+# Regenerated when rip-export's generator changes, so the sources always match its current format.
+$(BUILD)/random_policy/rip_policy.h $(BUILD)/random_policy/rip_policy_f32.c $(BUILD)/random_policy/rip_policy_q8.c &: \
+		$(wildcard ../rip_torchrl/export/*.py) ../rip_torchrl/hil/policy_sources.py
 	$(PYTHON) -m rip_torchrl.hil.policy_sources --out $(BUILD)/random_policy
 
-$(QEMU_DIR)/firmware.elf: $(CORE) boards/qemu/board.c boards/qemu/vectors.c boards/common/startup.c $(POLICY_SOURCE) $(CONSTANTS) $(QEMU_DIR)/build.key $(wildcard core/*.h boards/common/*)
+%/rip_policy.o: $(POLICY_SOURCE) %/build.key
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_FLAGS) $(POLICY_OPTIMIZATION) -I$(POLICY_DIR) -c -o $@ $<
+
+$(QEMU_DIR)/firmware.elf: $(CORE) boards/qemu/board.c boards/qemu/vectors.c boards/common/startup.c $(QEMU_DIR)/rip_policy.o $(CONSTANTS) $(QEMU_DIR)/build.key $(wildcard core/*.h boards/common/*)
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_FLAGS) $(INCLUDES) $(ARM_LINK) -Tboards/qemu/mps2_an386.ld -o $@ \
-		$(CORE) boards/qemu/board.c boards/qemu/vectors.c boards/common/startup.c $(POLICY_SOURCE) \
+		$(CORE) boards/qemu/board.c boards/qemu/vectors.c boards/common/startup.c $(QEMU_DIR)/rip_policy.o \
 		--specs=nano.specs --specs=nosys.specs -lm -Wl,-Map=$(@:.elf=.map)
 
-$(STM32_DIR)/firmware.elf: $(CORE) boards/stm32f4/board.c boards/common/startup.c $(POLICY_SOURCE) $(CONSTANTS) $(STM32_DIR)/build.key $(wildcard core/*.h boards/common/* boards/stm32f4/*.h)
+$(STM32_DIR)/firmware.elf: $(CORE) boards/stm32f4/board.c boards/common/startup.c $(STM32_DIR)/rip_policy.o $(CONSTANTS) $(STM32_DIR)/build.key $(wildcard core/*.h boards/common/* boards/stm32f4/*.h)
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_FLAGS) $(INCLUDES) $(ARM_LINK) -Tboards/stm32f4/stm32f446re.ld -o $@ \
-		$(CORE) boards/stm32f4/board.c boards/common/startup.c $(POLICY_SOURCE) \
+		$(CORE) boards/stm32f4/board.c boards/common/startup.c $(STM32_DIR)/rip_policy.o \
 		--specs=nano.specs --specs=nosys.specs -lm -Wl,-Map=$(@:.elf=.map)
 
 $(STM32_DIR)/firmware.hex: $(STM32_DIR)/firmware.elf
 	arm-none-eabi-objcopy -O ihex $< $@
 
 # Unit-test and harness images: the host board's memory HAL, printf and files through semihosting.
-$(QEMU_DIR)/%.elf: tests/%.c $(CORE) boards/host/board.c boards/qemu/vectors.c boards/common/startup.c $(POLICY_SOURCE) $(CONSTANTS) $(QEMU_DIR)/build.key $(wildcard core/*.h tests/*.h)
+$(QEMU_DIR)/%.elf: tests/%.c $(CORE) boards/host/board.c boards/qemu/vectors.c boards/common/startup.c $(QEMU_DIR)/rip_policy.o $(CONSTANTS) $(QEMU_DIR)/build.key $(wildcard core/*.h tests/*.h)
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_FLAGS) $(INCLUDES) -Iboards/host -Itests $(ARM_LINK) -Tboards/qemu/mps2_an386.ld \
 		-Wl,--defsym=STACK_SIZE=0x8000 -Wl,--defsym=HEAP_SIZE=0x20000 -o $@ \
 		$< $(CORE) boards/host/board.c boards/qemu/vectors.c boards/common/startup.c tests/semihosting.c \
-		$(POLICY_SOURCE) --specs=rdimon.specs -lm
+		$(QEMU_DIR)/rip_policy.o --specs=rdimon.specs -lm
 
 $(HOST_DIR)/%: tests/%.c $(CORE) boards/host/board.c $(POLICY_SOURCE) $(CONSTANTS) $(HOST_DIR)/build.key $(wildcard core/*.h tests/*.h)
 	@mkdir -p $(@D)

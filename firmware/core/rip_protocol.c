@@ -2,15 +2,23 @@
 
 #include <string.h>
 
+/* CRC-16/CCITT-FALSE: poly 0x1021, init 0xFFFF, no reflection, no final xor. Four bits per table lookup:
+ * the bitwise loop cost ~2,500 instructions per telemetry frame, a tenth of the control step's budget. */
+#define RIP_CRC_BIT(c) ((((c) & 0x8000u) ? ((c) << 1) ^ 0x1021u : (c) << 1) & 0xFFFFu)
+#define RIP_CRC_NIBBLE(n) (uint16_t) RIP_CRC_BIT(RIP_CRC_BIT(RIP_CRC_BIT(RIP_CRC_BIT((unsigned)(n) << 12))))
+static const uint16_t crc16_nibble_table[16] = {
+    RIP_CRC_NIBBLE(0),  RIP_CRC_NIBBLE(1),  RIP_CRC_NIBBLE(2),  RIP_CRC_NIBBLE(3),
+    RIP_CRC_NIBBLE(4),  RIP_CRC_NIBBLE(5),  RIP_CRC_NIBBLE(6),  RIP_CRC_NIBBLE(7),
+    RIP_CRC_NIBBLE(8),  RIP_CRC_NIBBLE(9),  RIP_CRC_NIBBLE(10), RIP_CRC_NIBBLE(11),
+    RIP_CRC_NIBBLE(12), RIP_CRC_NIBBLE(13), RIP_CRC_NIBBLE(14), RIP_CRC_NIBBLE(15),
+};
+
 uint16_t rip_crc16(const uint8_t *data, size_t length)
 {
-    /* CRC-16/CCITT-FALSE: poly 0x1021, init 0xFFFF, no reflection, no final xor. */
     uint16_t crc = 0xFFFFu;
     for (size_t i = 0; i < length; ++i) {
-        crc ^= (uint16_t)((uint16_t)data[i] << 8);
-        for (int bit = 0; bit < 8; ++bit) {
-            crc = (crc & 0x8000u) ? (uint16_t)((crc << 1) ^ 0x1021u) : (uint16_t)(crc << 1);
-        }
+        crc = (uint16_t)((crc << 4) ^ crc16_nibble_table[(crc >> 12) ^ (data[i] >> 4)]);
+        crc = (uint16_t)((crc << 4) ^ crc16_nibble_table[(crc >> 12) ^ (data[i] & 0x0Fu)]);
     }
     return crc;
 }

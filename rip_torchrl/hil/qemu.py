@@ -88,3 +88,32 @@ class QemuFirmware:
 
     def __exit__(self, *exc_info: object) -> None:
         self.stop()
+
+
+TRACE_POINTS = ("step_begin", "step_end", "policy_begin", "policy_end")
+
+
+def symbol_addresses(elf: Path, names: Sequence[str]) -> dict[str, int]:
+    """Addresses of the named functions in `elf` (arm-none-eabi-nm)."""
+    listing = subprocess.run(["arm-none-eabi-nm", str(elf)], capture_output=True, text=True, check=True).stdout
+    table = {parts[2]: int(parts[0], 16) for parts in map(str.split, listing.splitlines()) if len(parts) == 3}
+    missing = [name for name in names if name not in table]
+    if missing:
+        raise LinkError(f"{elf}: no symbol {', '.join(missing)}")
+    return {name: table[name] for name in names}
+
+
+def instruction_counter_args(elf: Path, plugin: Path, out: Path) -> list[str]:
+    """QEMU arguments loading firmware/tools/insn_count.c at the firmware's trace points (core/rip_trace.h)."""
+    addresses = symbol_addresses(elf, [f"rip_trace_{point}" for point in TRACE_POINTS])
+    keys = ",".join(f"{point}=0x{addresses[f'rip_trace_{point}']:x}" for point in TRACE_POINTS)
+    return ["-plugin", f"{plugin},{keys},out={out}"]
+
+
+def read_instruction_counts(path: Path) -> dict[str, list[int]]:
+    """The plugin's output: instructions per measured interval, by name ('step', 'policy')."""
+    counts: dict[str, list[int]] = {"step": [], "policy": []}
+    for line in Path(path).read_text().splitlines():
+        name, value = line.split()
+        counts[name].append(int(value))
+    return counts
