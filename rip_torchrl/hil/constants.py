@@ -23,9 +23,11 @@ from rip_torchrl.hil.files import atomic_write_text
 from rip_torchrl.plant.params import plant_from_mapping
 from rip_torchrl.plant.sensors import SensorModel
 
-# The firmware quantizes angles like a real encoder; the default env's ideal sensors have no counts,
-# so the firmware config starts from the sim2real sensors (2048 counts, 50 Hz velocity filter).
-DEFAULT_OVERRIDES = ("env=sim2real",)
+# The firmware quantizes angles like a real encoder; the default env's ideal sensors have no counts, so the
+# firmware config takes the sim2real sensors (2048 counts, 50 Hz velocity filter). Hardware-in-the-loop runs
+# in lock-step (the action applies in the period it was computed for) on the nominal plant, so the sim2real
+# action delay and parameter randomization are off; the pure-simulation comparison uses the same config.
+DEFAULT_OVERRIDES = ("env=sim2real", "env.action_delay=0", "env.randomization.relative_range=0.0")
 
 
 @dataclass(frozen=True)

@@ -78,6 +78,11 @@ class HilSession:
             raise ValueError(f"HilSession: env batch_size must be (), got {tuple(env.batch_size)}")
         if env.sensors.counts_per_revolution == 0:
             raise HilError("the env has ideal sensors; the firmware reads encoder counts (use env=sim2real)")
+        if env.action_delay or env.randomization.enabled:
+            raise HilError(
+                f"env.action_delay = {env.action_delay}, env.randomization enabled = {env.randomization.enabled}: "
+                "HIL runs the nominal plant in lock-step; set env.action_delay=0 env.randomization.relative_range=0"
+            )
         self.link = link
         self.env = env
         self.generator = torch.Generator().manual_seed(seed)
