@@ -19,7 +19,7 @@ import numpy as np
 from omegaconf import DictConfig
 
 from rip_torchrl.config import ConfigError, build_dataclass, compose_config, to_mapping
-from rip_torchrl.hil.files import atomic_write_text
+from rip_torchrl.evaluation.files import write_text
 from rip_torchrl.plant.params import plant_from_mapping
 from rip_torchrl.plant.sensors import SensorModel
 
@@ -135,7 +135,7 @@ def firmware_config(overrides: Sequence[str] = ()) -> DictConfig:
 
 
 def write_header(constants: FirmwareConstants, path: Path) -> None:
-    atomic_write_text(Path(path), constants.header())
+    write_text(Path(path), constants.header())
 
 
 def main(argv: Sequence[str] | None = None) -> None:

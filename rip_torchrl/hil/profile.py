@@ -25,9 +25,11 @@ PLUGIN = FIRMWARE_DIR / "build" / "insn_count.so"
 @dataclass(frozen=True)
 class InstructionCounts:
     """Per control step: `step` the whole step (observation, policy, safety, ACTION and telemetry frames),
+    `acting_step` the steps in RUN (the others skip the policy: FAULT after the arm left its travel),
     `policy` the rip_policy_act call alone."""
 
     step: list[int]
+    acting_step: list[int]
     policy: list[int]
 
 
@@ -40,4 +42,4 @@ def count_instructions(elf: Path, env: RotaryPendulumEnv, initial_state: torch.T
             session = HilSession(firmware.link, firmware.ready, env)
             session.run_episode(initial_state, steps=steps, stop_on_termination=False)
         counts = read_instruction_counts(out)
-    return InstructionCounts(step=counts["step"], policy=counts["policy"])
+    return InstructionCounts(step=counts["step"], acting_step=counts["acting_step"], policy=counts["policy"])

@@ -111,9 +111,16 @@ def instruction_counter_args(elf: Path, plugin: Path, out: Path) -> list[str]:
 
 
 def read_instruction_counts(path: Path) -> dict[str, list[int]]:
-    """The plugin's output: instructions per measured interval, by name ('step', 'policy')."""
-    counts: dict[str, list[int]] = {"step": [], "policy": []}
+    """The plugin's output: instructions per measured interval, by name: 'step' (every control step),
+    'policy' (every rip_policy_act call) and 'acting_step' (the steps that called the policy, i.e. in RUN)."""
+    counts: dict[str, list[int]] = {"step": [], "policy": [], "acting_step": []}
+    policy_called = False
     for line in Path(path).read_text().splitlines():
         name, value = line.split()
         counts[name].append(int(value))
+        if name == "policy":
+            policy_called = True
+        elif policy_called:
+            counts["acting_step"].append(int(value))
+            policy_called = False
     return counts

@@ -27,4 +27,4 @@ def test_control_step_within_the_instruction_goal(firmware_builds, precision):
     assert len(counts.step) == STEPS and len(counts.policy) == STEPS
     assert max(counts.step) <= STEP_GOAL
     # The policy is the bulk of the step; the rest (observation, safety, two frames) is a few thousand.
-    assert 0 < max(counts.step) - max(counts.policy) < 5_000
+    assert 0 < max(counts.acting_step) - max(counts.policy) < 5_000
