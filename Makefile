@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: train test lint bench-sim bench-train clean reference toolchain firmware flash
+.PHONY: train test lint bench-sim bench-train clean reference toolchain firmware flash bench-firmware
 
 # torch first and pinned: this release is on the machine's disk as a CPU build,
 # a bare `torch` resolved by pip would pull a multi-GB CUDA build.
@@ -46,6 +46,10 @@ toolchain:
 firmware: $(STAMP) toolchain
 	$(MAKE) -C firmware PYTHON=$(abspath $(BIN)/python) all
 	$(MAKE) -C firmware PYTHON=$(abspath $(BIN)/python) PRECISION=q8 all
+
+# Flash/RAM per image and instructions per control step on the Cortex-M4 under QEMU (docs/firmware.md).
+bench-firmware: $(STAMP) toolchain
+	$(BIN)/python benchmarks/bench_firmware.py --update BENCHMARKS.md
 
 # Build and flash the board (FLASH_ARGS="--tool pyocd", "--dry-run", "--target qemu", ...; see docs/firmware.md).
 flash: $(STAMP) toolchain
