@@ -23,13 +23,17 @@ export:
   parity_tolerance: 1.0e-5 # max |action - PyTorch action| for actor.onnx and rip_policy_f32.c
   int8_tolerance: 0.03     # 99th percentile of |int8 action - float action|
   swing_up_time_tolerance: 0.1  # relative: each variant's median swing-up time vs the PyTorch actor's
+  # Absolute. Swing-up is chaotic: a float ONNX 3.6e-7 away from PyTorch moved the success rate by 2 of 100 episodes for an
+  # 80 %-success actor (docs/export.md), so 0 (the issue's "same success rate") flags rounding noise.
+  success_rate_tolerance: 0.02
   arm_optimization: [-O3, -funroll-loops]  # arm-none-eabi-gcc flags for the flash/RAM report
-  # The int8 model (docs/export.md): 8/8/nearest/false is the plain CMSIS-NN int8 scheme; the defaults keep
-  # the observation's dynamic range in the first layer and cut the int8 error of a trained actor ~8x.
+  # The int8 model (docs/export.md): input_bits=8 first_layer_weight_bits=8 rounding=nearest
+  # equalizations=[0] is the plain CMSIS-NN int8 scheme; the defaults keep the observation's dynamic range
+  # in the first layer and cut the int8 error of a 60k-frame TD3 actor ~8x.
   input_bits: 12           # per-feature input codes (2..16)
   first_layer_weight_bits: 16  # 8 or 16; every later layer has int8 weights and int8 activations
   rounding: gptq           # nearest | gptq (error-compensating rounding on the calibration inputs)
-  equalize: true           # rescale hidden units to equal ranges before quantizing (same float function)
+  equalizations: [0.0, 0.25, 0.5, 0.75, 1.0]  # hidden-range equalization exponents tried; the best is kept
 
 hydra:
   output_subdir: null      # everything rip-export writes goes to `out`

@@ -33,7 +33,7 @@ from rip_torchrl.evaluation.files import atomic_path, write_json, write_text
 from rip_torchrl.evaluation.policies import ArrayPolicy, PolicyError
 from rip_torchrl.export import c_codegen
 from rip_torchrl.export.onnx_export import MIN_OPSET, export_float_onnx
-from rip_torchrl.export.quantize import QuantizationError, qdq_onnx, quantize_mlp
+from rip_torchrl.export.quantize import QuantizationError, calibrate, qdq_onnx
 from rip_torchrl.export.rollouts import closed_loop_observations, closed_loop_summary, matches_reference
 from rip_torchrl.export.runtime import INT8_MODEL_NAME, CActor, Int8Actor, OnnxActor
 from rip_torchrl.export.source import ActorSource, load_actor_source, sha256_of
@@ -65,7 +65,8 @@ class ExportSettings:
     input_bits: int
     first_layer_weight_bits: int
     rounding: str
-    equalize: bool
+    equalizations: tuple[float, ...]
+    success_rate_tolerance: float
 
     def __post_init__(self) -> None:
         if self.observations < 1:
@@ -77,6 +78,10 @@ class ExportSettings:
         for name in ("parity_tolerance", "int8_tolerance", "swing_up_time_tolerance"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} = {getattr(self, name)}: must be > 0")
+        if not 0 <= self.success_rate_tolerance < 1:
+            raise ValueError(f"success_rate_tolerance = {self.success_rate_tolerance}: must be in [0, 1)")
+        if not self.equalizations or not all(isinstance(e, (int, float)) and 0 <= e <= 1 for e in self.equalizations):
+            raise ValueError(f"equalizations = {list(self.equalizations)}: expected exponents in [0, 1]")
 
 
 @dataclass(frozen=True)
@@ -240,14 +245,20 @@ def run_export(cfg: DictConfig) -> dict[str, Any]:
     parity["onnx_vs_pytorch"] = error_stats(onnx_actor(observations), torch_action)
     checks.at_most("onnx_vs_pytorch.max_abs", parity["onnx_vs_pytorch"]["max_abs"], settings.parity_tolerance)
 
-    quantized = quantize_mlp(
+    quantized, quantization = calibrate(
         source.layers,
         observations,
+        tuple(float(e) for e in settings.equalizations),
         input_bits=settings.input_bits,
         first_layer_weight_bits=settings.first_layer_weight_bits,
         rounding=settings.rounding,
-        equalize=settings.equalize,
     )
+    quantization = {
+        "input_bits": settings.input_bits,
+        "first_layer_weight_bits": settings.first_layer_weight_bits,
+        "rounding": settings.rounding,
+        **quantization,
+    }
     quantized.save(out / INT8_MODEL_NAME)
     int8_actor = Int8Actor(out / INT8_MODEL_NAME)
     int8_action = int8_actor(observations)
@@ -295,7 +306,12 @@ def run_export(cfg: DictConfig) -> dict[str, Any]:
             progress(f"closed loop {name}: {json.dumps(closed_loop[name])}")
         # The QDQ graph rounds differently by design (docs/export.md); it is reported, not required to match.
         for name in ("onnx", "int8_reference", "c_f32", "c_q8"):
-            matched = matches_reference(closed_loop[name], closed_loop["pytorch"], settings.swing_up_time_tolerance)
+            matched = matches_reference(
+                closed_loop[name],
+                closed_loop["pytorch"],
+                settings.success_rate_tolerance,
+                settings.swing_up_time_tolerance,
+            )
             closed_loop[name]["matches_pytorch"] = matched
             checks.holds(
                 f"closed_loop.{name}_matches_pytorch",
@@ -325,6 +341,7 @@ def run_export(cfg: DictConfig) -> dict[str, Any]:
         },
         "files": {name: {"bytes": (out / name).stat().st_size, "sha256": sha256_of(out / name)} for name in files},
         "calibration": {"observations": len(observations), "episodes": calibration_envs, "seed": job.seed},
+        "quantization": quantization,
         "parity": parity,
         "footprint_cortex_m4": footprint,
         "closed_loop": closed_loop,

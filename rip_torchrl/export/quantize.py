@@ -12,11 +12,13 @@ The scheme, layer by layer (`docs/export.md` has the derivation and the measurem
   The codes are rounded to nearest, or by GPTQ (``rounding="gptq"``): column by column, each rounding
   error is compensated on the not yet rounded weights through the inverse Gram matrix of the layer's
   calibration inputs, which minimizes the layer's output error on them.
-- Hidden activations: int8 with zero point -128 and scale ``max(relu output) / 255``. With
-  ``equalize=True`` the float network is first rescaled (ReLU is positively homogeneous: unit i of a
-  hidden layer divided by s_i, the next layer's column i multiplied by s_i) so every hidden unit spans
-  the same range, making the per-tensor activation scale as fine as a per-unit one. The zero point's
-  contribution ``-zp * sum_j w[o, j]`` is folded into the bias, as CMSIS-NN's kernel sums do.
+- Hidden activations: int8 with zero point -128 and scale ``max(relu output) / 255``. The float
+  network may first be rescaled (ReLU is positively homogeneous: unit i of a hidden layer divided by
+  s_i, the next layer's column i multiplied by s_i, s_i = (range_i / max range)^equalization): at 1
+  every hidden unit spans the same range, so the per-tensor activation scale is as fine as a per-unit
+  one, at the price of coarser int8 columns in the next layer; `calibrate` picks the exponent with the
+  smallest error on the calibration observations. The zero point's contribution
+  ``-zp * sum_j w[o, j]`` is folded into the bias, as CMSIS-NN's kernel sums do.
 - Requantization: the real ratio ``input_scale * weight_scale[o] / output_scale`` as an int32
   multiplier in [2^30, 2^31) and a power-of-two shift; ``(acc * multiplier) >> (31 - shift)`` in
   64 bits with one rounding (half up), CMSIS-NN's ``arm_nn_requantize`` with
@@ -275,11 +277,14 @@ def _check_int32(values: np.ndarray, what: str) -> None:
 
 
 # ----------------------------------------------------------------- calibration
-def equalize_hidden_ranges(layers: tuple[DenseLayer, ...], observations: np.ndarray) -> tuple[DenseLayer, ...]:
-    """The same function with every hidden unit rescaled to the largest unit's range on `observations`.
+def equalize_hidden_ranges(
+    layers: tuple[DenseLayer, ...], observations: np.ndarray, exponent: float = 1.0
+) -> tuple[DenseLayer, ...]:
+    """The same function with hidden units rescaled toward the largest unit's range on `observations`.
 
-    Unit i of hidden layer k is divided by s_i = range_i / max range (row i and bias i of layer k),
-    and column i of layer k + 1 is multiplied by s_i; ReLU(x / s) = ReLU(x) / s for s > 0.
+    Unit i of hidden layer k is divided by s_i = (range_i / max range)^exponent (row i and bias i of
+    layer k), and column i of layer k + 1 is multiplied by s_i; ReLU(x / s) = ReLU(x) / s for s > 0.
+    At exponent 1 every unit that fires spans the same range; at 0 nothing changes.
     """
     weights = [layer.weight.astype(np.float64) for layer in layers]
     biases = [layer.bias.astype(np.float64) for layer in layers]
@@ -290,7 +295,7 @@ def equalize_hidden_ranges(layers: tuple[DenseLayer, ...], observations: np.ndar
         if unit_range.max() <= 0:
             continue
         # Units that never fire keep their scale: they carry nothing to equalize.
-        factor = np.where(unit_range > 0, unit_range / unit_range.max(), 1.0)
+        factor = np.where(unit_range > 0, unit_range / unit_range.max(), 1.0) ** exponent
         weights[index] /= factor[:, None]
         biases[index] /= factor
         weights[index + 1] *= factor[None, :]
@@ -327,7 +332,7 @@ def quantize_mlp(
     input_bits: int = 12,
     first_layer_weight_bits: int = 16,
     rounding: str = "gptq",
-    equalize: bool = True,
+    equalization: float = 1.0,
 ) -> QuantizedMLP:
     """Post-training quantization of ReLU layers + final linear layer, calibrated on the given observations.
 
@@ -354,8 +359,10 @@ def quantize_mlp(
             f"input_bits = {input_bits} with {first_layer_weight_bits}-bit first-layer weights and {in_features} "
             "inputs overflows the int32 accumulator (or is outside 2..16)"
         )
-    if equalize:
-        layers = equalize_hidden_ranges(layers, observations)
+    if not 0.0 <= equalization <= 1.0:
+        raise QuantizationError(f"equalization = {equalization}: expected an exponent in [0, 1]")
+    if equalization > 0:
+        layers = equalize_hidden_ranges(layers, observations, equalization)
     feature_range = np.abs(observations).max(axis=0)
     feature_range = np.where(feature_range > 0, feature_range, 1.0)
     input_inv_scale = (input_code_max / feature_range).astype(np.float32)
@@ -414,6 +421,37 @@ def quantize_mlp(
     )
     model.check()
     return model
+
+
+def float_actions(layers: tuple[DenseLayer, ...], observations: np.ndarray) -> np.ndarray:
+    """The float network's actions [N, 1] in float64: ReLU layers, tanh output."""
+    activation = np.asarray(observations, dtype=np.float64)
+    for index, layer in enumerate(layers):
+        activation = activation @ layer.weight.astype(np.float64).T + layer.bias.astype(np.float64)
+        if index < len(layers) - 1:
+            activation = np.maximum(activation, 0.0)
+    return np.tanh(activation)
+
+
+def calibrate(
+    layers: tuple[DenseLayer, ...],
+    calibration_observations: np.ndarray,
+    equalizations: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0),
+    **settings: Any,
+) -> tuple[QuantizedMLP, dict[str, Any]]:
+    """`quantize_mlp` for each equalization exponent; the model with the smallest 99th-percentile
+    |int8 - float| action error on the calibration observations, and the error of every candidate."""
+    if not equalizations:
+        raise QuantizationError("equalizations: give at least one exponent")
+    reference = float_actions(layers, calibration_observations)
+    candidates = []
+    for exponent in equalizations:
+        model = quantize_mlp(layers, calibration_observations, equalization=exponent, **settings)
+        error = float(np.percentile(np.abs(model.act(calibration_observations) - reference), 99))
+        candidates.append((error, exponent, model))
+    _, chosen, best = min(candidates, key=lambda candidate: candidate[:2])  # ties: the smaller exponent
+    errors = {str(exponent): error for error, exponent, _ in candidates}
+    return best, {"equalization": chosen, "calibration_p99_by_equalization": errors}
 
 
 # ----------------------------------------------------------------- QDQ ONNX

@@ -38,9 +38,12 @@ def closed_loop_summary(env: TransformedEnv, policy: Policy, seed: int) -> dict[
     }
 
 
-def matches_reference(result: dict[str, Any], reference: dict[str, Any], time_tolerance: float) -> bool:
-    """Same success rate, and median swing-up time within `time_tolerance` (relative) of the reference's."""
-    if result["success_rate"] != reference["success_rate"]:
+def matches_reference(
+    result: dict[str, Any], reference: dict[str, Any], success_tolerance: float, time_tolerance: float
+) -> bool:
+    """Success rate within `success_tolerance` (absolute) of the reference's, and median swing-up time
+    within `time_tolerance` (relative) of it."""
+    if abs(result["success_rate"] - reference["success_rate"]) > success_tolerance + 1e-12:
         return False
     time, reference_time = result["swing_up_time_median_s"], reference["swing_up_time_median_s"]
     if time is None or reference_time is None:

@@ -10,6 +10,7 @@ from hydra.errors import ConfigCompositionException
 from rip_torchrl.config import ConfigError
 from rip_torchrl.evaluation.policies import PolicyError
 from rip_torchrl.export.cli import run_export
+from rip_torchrl.export.rollouts import matches_reference
 from tests.export.conftest import (
     SHORT_EPISODES,
     export_config,
@@ -107,3 +108,13 @@ def test_the_cli_reports_an_error_in_one_line_and_exits_non_zero(tmp_path):
     assert result.returncode != 0
     assert f"rip-export: error: checkpoint = {tmp_path / 'missing.pt'}: no such file" in result.stderr
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    ("success_rate", "swing_up_time", "matches"),
+    [(0.80, 2.00, True), (0.82, 2.15, True), (0.83, 2.00, False), (0.80, 2.25, False), (0.80, None, False)],
+)
+def test_a_variant_matches_the_pytorch_actor_within_the_tolerances(success_rate, swing_up_time, matches):
+    reference = {"success_rate": 0.80, "swing_up_time_median_s": 2.00}
+    variant = {"success_rate": success_rate, "swing_up_time_median_s": swing_up_time}
+    assert matches_reference(variant, reference, success_tolerance=0.02, time_tolerance=0.1) is matches

@@ -19,7 +19,9 @@ from rip_torchrl.export.c_codegen import (
 from rip_torchrl.export.quantize import (
     QuantizationError,
     QuantizedMLP,
+    calibrate,
     equalize_hidden_ranges,
+    float_actions,
     quantize_mlp,
     quantize_multiplier,
     requantize,
@@ -125,7 +127,7 @@ def float_layers(actor_network):
 
 def test_plain_int8_scheme_uses_the_full_symmetric_range_of_every_row(float_layers, closed_loop_obs):
     model = quantize_mlp(float_layers, closed_loop_obs, input_bits=8, first_layer_weight_bits=8,
-                         rounding="nearest", equalize=False)  # fmt: skip
+                         rounding="nearest", equalization=0.0)  # fmt: skip
     assert model.quantize_observation(closed_loop_obs).max() == 127
     for index, layer in enumerate(model.layers):
         assert layer.weight.dtype == np.int8
@@ -162,8 +164,8 @@ def test_gptq_rounding_has_a_smaller_layer_output_error_than_nearest(float_layer
 @pytest.mark.parametrize(
     "settings",
     [
-        {"input_bits": 8, "first_layer_weight_bits": 8, "rounding": "nearest", "equalize": False},
-        {"input_bits": 16, "first_layer_weight_bits": 8, "rounding": "gptq", "equalize": True},
+        {"input_bits": 8, "first_layer_weight_bits": 8, "rounding": "nearest", "equalization": 0.0},
+        {"input_bits": 16, "first_layer_weight_bits": 8, "rounding": "gptq", "equalization": 1.0},
     ],
 )
 def test_other_integer_settings_stay_bit_exact_in_c(tmp_path, float_layers, closed_loop_obs, settings):
@@ -184,7 +186,7 @@ def test_default_scheme_keeps_a_high_gain_actor_within_0_03(float_layers, closed
         reference = reference @ layer.weight.T.astype(np.float64) + layer.bias
         reference = np.maximum(reference, 0) if index < len(steep) - 1 else np.tanh(reference)
     plain = quantize_mlp(steep, closed_loop_obs, input_bits=8, first_layer_weight_bits=8,
-                         rounding="nearest", equalize=False)  # fmt: skip
+                         rounding="nearest", equalization=0.0)  # fmt: skip
     p99 = {
         name: float(np.percentile(np.abs(model.act(closed_loop_obs) - reference), 99))
         for name, model in (("plain", plain), ("default", quantize_mlp(steep, closed_loop_obs)))
@@ -192,3 +194,13 @@ def test_default_scheme_keeps_a_high_gain_actor_within_0_03(float_layers, closed
     print(f"steep actor, p99 |int8 - float|: {p99}")
     assert p99["default"] <= 0.03, p99
     assert p99["default"] < 0.5 * p99["plain"], p99
+
+
+def test_calibration_keeps_the_equalization_with_the_smallest_error(float_layers, closed_loop_obs):
+    steep = tuple(DenseLayer(weight=layer.weight * 2, bias=layer.bias * 2) for layer in float_layers)
+    model, report = calibrate(steep, closed_loop_obs, (0.0, 0.5, 1.0))
+    errors = report["calibration_p99_by_equalization"]
+    assert set(errors) == {"0.0", "0.5", "1.0"}
+    assert errors[str(report["equalization"])] == min(errors.values()), report
+    achieved = np.percentile(np.abs(model.act(closed_loop_obs) - float_actions(steep, closed_loop_obs)), 99)
+    assert achieved == pytest.approx(min(errors.values()), rel=1e-12)
