@@ -14,8 +14,8 @@ import csv
 import hashlib
 import json
 import math
-import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,7 +30,7 @@ from rip_torchrl.config import CONFIG_DIR, ConfigError, build_dataclass, to_mapp
 from rip_torchrl.envs.factory import make_env
 from rip_torchrl.envs.transforms import OBSERVATION_KEYS
 from rip_torchrl.evaluation.files import atomic_path, write_json, write_text
-from rip_torchrl.evaluation.policies import ArrayPolicy, PolicyError
+from rip_torchrl.evaluation.policies import ArrayPolicy, Policy, PolicyError
 from rip_torchrl.export import c_codegen
 from rip_torchrl.export.onnx_export import MIN_OPSET, export_float_onnx
 from rip_torchrl.export.quantize import QuantizationError, calibrate, qdq_onnx
@@ -44,6 +44,7 @@ FLOAT_ONNX_NAME = "actor.onnx"
 QDQ_ONNX_NAME = "actor_int8_qdq.onnx"
 MANIFEST_NAME = "manifest.json"
 TRAIN_CONFIG_NAME = "train_config.yaml"
+C_FILES = (c_codegen.HEADER_NAME, c_codegen.FLOAT_SOURCE_NAME, c_codegen.INT8_SOURCE_NAME)
 MANIFEST_FORMAT = "rip_torchrl.export_manifest/1"
 
 
@@ -193,6 +194,38 @@ class _Checks:
         return [f"{row['name']} = {row['value']} (limit {row['limit']})" for row in self.rows if not row["passed"]]
 
 
+def validate_closed_loop(
+    cfg: DictConfig,
+    settings: ExportSettings,
+    seed: int,
+    variants: dict[str, Policy],
+    checks: _Checks,
+    progress: Callable[[str], None],
+) -> dict[str, Any]:
+    """Each variant over `settings.validation_episodes` seeded resets; every exported one must match "pytorch"."""
+    closed_loop: dict[str, Any] = {"episodes": settings.validation_episodes, "seed": seed}
+    if not settings.validation_episodes:
+        return closed_loop
+    env = make_env(cfg, batch_size=(settings.validation_episodes,), seed=seed)
+    for name, policy in variants.items():
+        closed_loop[name] = closed_loop_summary(env, policy, seed)
+        progress(f"closed loop {name}: {json.dumps(closed_loop[name])}")
+    reference = closed_loop["pytorch"]
+    # The QDQ graph rounds differently by design (docs/export.md); it is reported, not required to match.
+    for name in ("onnx", "int8_reference", "c_f32", "c_q8"):
+        result = closed_loop[name]
+        result["matches_pytorch"] = matches_reference(
+            result, reference, settings.success_rate_tolerance, settings.swing_up_time_tolerance
+        )
+        checks.holds(
+            f"closed_loop.{name}_matches_pytorch",
+            result["matches_pytorch"],
+            f"success {result['success_rate']} vs {reference['success_rate']}, median swing-up "
+            f"{result['swing_up_time_median_s']} vs {reference['swing_up_time_median_s']} s",
+        )
+    return closed_loop
+
+
 def run_export(cfg: DictConfig) -> dict[str, Any]:
     """The whole export; returns the manifest. Raises ExportCheckError after writing if a check failed."""
     job = ExportJob.from_config(cfg)
@@ -290,48 +323,23 @@ def run_export(cfg: DictConfig) -> dict[str, Any]:
     }
     progress(f"C sources written; Cortex-M4 footprint {json.dumps(footprint)}")
 
-    closed_loop: dict[str, Any] = {"episodes": settings.validation_episodes, "seed": job.seed + 1}
-    if settings.validation_episodes:
-        validation_env = make_env(cfg, batch_size=(settings.validation_episodes,), seed=job.seed + 1)
-        variants = {
-            "pytorch": source.policy,
-            "onnx": ArrayPolicy(onnx_actor, FLOAT_ONNX_NAME),
-            "int8_reference": ArrayPolicy(int8_actor, INT8_MODEL_NAME),
-            "c_f32": ArrayPolicy(c_float_actor, c_codegen.FLOAT_SOURCE_NAME),
-            "c_q8": ArrayPolicy(c_int8_actor, c_codegen.INT8_SOURCE_NAME),
-            "onnx_qdq": ArrayPolicy(qdq_actor, QDQ_ONNX_NAME),
-        }
-        for name, policy in variants.items():
-            closed_loop[name] = closed_loop_summary(validation_env, policy, job.seed + 1)
-            progress(f"closed loop {name}: {json.dumps(closed_loop[name])}")
-        # The QDQ graph rounds differently by design (docs/export.md); it is reported, not required to match.
-        for name in ("onnx", "int8_reference", "c_f32", "c_q8"):
-            matched = matches_reference(
-                closed_loop[name],
-                closed_loop["pytorch"],
-                settings.success_rate_tolerance,
-                settings.swing_up_time_tolerance,
-            )
-            closed_loop[name]["matches_pytorch"] = matched
-            checks.holds(
-                f"closed_loop.{name}_matches_pytorch",
-                matched,
-                f"success {closed_loop[name]['success_rate']} vs {closed_loop['pytorch']['success_rate']}, "
-                f"median swing-up {closed_loop[name]['swing_up_time_median_s']} "
-                f"vs {closed_loop['pytorch']['swing_up_time_median_s']} s",
-            )
+    variants = {
+        "pytorch": source.policy,
+        "onnx": ArrayPolicy(onnx_actor, FLOAT_ONNX_NAME),
+        "int8_reference": ArrayPolicy(int8_actor, INT8_MODEL_NAME),
+        "c_f32": ArrayPolicy(c_float_actor, c_codegen.FLOAT_SOURCE_NAME),
+        "c_q8": ArrayPolicy(c_int8_actor, c_codegen.INT8_SOURCE_NAME),
+        "onnx_qdq": ArrayPolicy(qdq_actor, QDQ_ONNX_NAME),
+    }
+    closed_loop = validate_closed_loop(cfg, settings, job.seed + 1, variants, checks, progress)
 
     training: dict[str, Any] = {}
     if source.run_config is not None:
         run_dir = source.checkpoint_path.parent
         write_text(out / TRAIN_CONFIG_NAME, OmegaConf.to_yaml(source.run_config))
         training = {"run_dir": display_path(run_dir), "scalars": training_summary(run_dir)}
-    files = sorted(
-        name
-        for name in os.listdir(out)
-        if name in {FLOAT_ONNX_NAME, QDQ_ONNX_NAME, INT8_MODEL_NAME, TRAIN_CONFIG_NAME}
-        or name in {c_codegen.HEADER_NAME, c_codegen.FLOAT_SOURCE_NAME, c_codegen.INT8_SOURCE_NAME}
-    )
+    files = [FLOAT_ONNX_NAME, INT8_MODEL_NAME, QDQ_ONNX_NAME, *C_FILES]
+    files += [TRAIN_CONFIG_NAME] if training else []
     manifest = {
         "format": MANIFEST_FORMAT,
         "source": {
