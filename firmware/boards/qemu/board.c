@@ -13,8 +13,9 @@
 
 #define SYSCLK_HZ 25000000u /* the MPS2 FPGA clock SysTick counts */
 #define TICKS_PER_MS (SYSCLK_HZ / 1000u)
-/* The host process is the plant: a silent second means it is gone (virtual time under -icount). */
-#define LINK_TIMEOUT_US 1000000u
+/* The host process is the plant: half a second of silence means it is gone (guest time under -icount,
+ * where the polling loop advances it at roughly a tenth of real time on this machine). */
+#define LINK_TIMEOUT_US 500000u
 #define WATCHDOG_TIMEOUT_MS 100u
 #define PWM_MAX_COMPARE 1000u
 
