@@ -363,6 +363,38 @@ static void test_app_faults_on_deadline_and_link_loss(void)
     CHECK_INT(frames[2].body[0], RIP_STATE_RUN);
 }
 
+static void test_supervised_mode_needs_the_host_alive(void)
+{
+    static rip_app app;
+    frame frames[8];
+    host_board_reset();
+    const rip_app_config config = {RIP_BOARD_HOST, RIP_MODE_LOCAL, 100000u, RIP_MAX_VOLTAGE_V, 1000u, 0};
+    rip_app_init(&app, &config);
+    command(&app, RIP_COMMAND_MODE, RIP_MODE_SUPERVISED);
+    command(&app, RIP_COMMAND_ARM, 0);
+    for (int period = 0; period < 30; ++period) {
+        host_clock_us += RIP_PERIOD_US;
+        rip_app_control_step(&app, 0, (int32_t)RIP_COUNTS_PER_REVOLUTION / 2);
+        if (period % 10 == 0) {
+            command(&app, RIP_COMMAND_PING, 0); /* every 50 ms: inside the 100 ms timeout */
+        }
+        rip_app_poll(&app);
+    }
+    CHECK_INT(app.controller.state, RIP_STATE_RUN);
+    host_uart_length = 0;
+    for (int period = 0; period < 30; ++period) { /* 150 ms without a frame */
+        host_clock_us += RIP_PERIOD_US;
+        rip_app_control_step(&app, 0, (int32_t)RIP_COUNTS_PER_REVOLUTION / 2);
+        rip_app_poll(&app);
+    }
+    CHECK_INT(app.controller.state, RIP_STATE_FAULT);
+    CHECK_INT(app.controller.faults, RIP_FAULT_LINK_LOSS);
+    CHECK(host_motor.compare == 0);
+    int count = sent_frames(frames, 8);
+    CHECK_INT(count, 1); /* local mode sends no ACTION frames, telemetry is off: only the FAULT report */
+    CHECK_INT(frames[0].type, RIP_MSG_FAULT);
+}
+
 static void test_app_boots_into_fault_after_a_watchdog_reset(void)
 {
     static rip_app app;
@@ -414,6 +446,7 @@ int main(void)
     RUN(test_step_acts_only_in_run_and_latches_the_arm_limit);
     RUN(test_app_ready_command_and_lockstep_action);
     RUN(test_app_faults_on_deadline_and_link_loss);
+    RUN(test_supervised_mode_needs_the_host_alive);
     RUN(test_app_boots_into_fault_after_a_watchdog_reset);
     RUN(test_app_telemetry_rate_and_counters);
     printf("core unit tests: %d checks, %d failures\n", unit_checks, unit_failures);

@@ -125,7 +125,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("url", nargs="?", help="serial port or pyserial URL (/dev/ttyACM0, socket://host:port)")
     parser.add_argument("--qemu", action="store_true", help="boot the firmware in QEMU with the plant in the loop")
     parser.add_argument("--baudrate", type=int, default=DEFAULT_BAUDRATE)
-    parser.add_argument("--rate", type=int, default=1, help="telemetry every n-th control step (1..255)")
+    parser.add_argument(
+        "--rate",
+        type=int,
+        default=4,
+        help="telemetry every n-th control step, 1..255 (115200 baud carries ~190 frames/s at most)",
+    )
     parser.add_argument("--arm", action="store_true", help="send ARM after connecting (board mode)")
     parser.add_argument("--duration", type=float, default=math.inf, help="seconds to record (default: until Ctrl-C)")
     parser.add_argument("--steps", type=int, default=1000, help="--qemu: control steps to run")
