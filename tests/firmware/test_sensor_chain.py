@@ -1,5 +1,5 @@
 """The firmware's observation (encoder counts -> angles -> filtered finite-difference velocities -> eq. 16)
-is the one the training env computes with `env=sim2real` sensors, checked on a closed-loop trajectory."""
+is the one the training env computes with `env=sim2real` sensors, checked on a fast env episode."""
 
 from __future__ import annotations
 
@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 import torch
 
-from rip_torchrl.control.baseline import EnergySwingUpLQR
 from rip_torchrl.envs.factory import make_env
 from rip_torchrl.hil.constants import firmware_config
 from tests.firmware.conftest import run_harness
@@ -18,15 +17,14 @@ SENSOR_CHAIN = 1
 
 @pytest.fixture(scope="module")
 def env_rollout():
-    """One env episode of the classical swing-up (fast arm and pendulum motion, arm inside its travel),
-    and the encoder counts the env's sensor model measured."""
-    env = make_env(firmware_config(), seed=3)
-    base = env.base_env
-    controller = EnergySwingUpLQR(base.plant, base.period, base.simulator)
+    """One env episode under a 1 Hz full-swing voltage (arm and pendulum up to ~10 and ~17 rad/s; the arm's
+    travel limit is lifted so the episode runs to the end), and the encoder counts its sensor model measured."""
+    env = make_env(firmware_config(["plant.arm.limit=1000.0"]), seed=3)
+    time = torch.arange(STEPS) * env.base_env.period
 
     def policy(tensordict):
-        voltage = controller(tensordict["state"])
-        tensordict["action"] = (voltage / base.plant.motor.max_voltage).reshape(1).to(torch.float32)
+        step = int(tensordict["step_count"])
+        tensordict["action"] = (0.8 * torch.sin(2 * torch.pi * 1.0 * time[step])).reshape(1)
         return tensordict
 
     with torch.no_grad():
@@ -48,6 +46,6 @@ def test_firmware_observation_matches_the_env(firmware_builds, env_rollout, targ
     velocity_scale = np.abs(env_observation[:, [2, 5]]).max()
     print(f"{target}: {len(counts)} steps, max |sin/cos error| {angle_error:.3g}, "
           f"max |velocity error| {velocity_error:.3g} rad/s of {velocity_scale:.3g} rad/s")  # fmt: skip
-    assert velocity_scale > 1.0, "the trajectory should move"
+    assert velocity_scale > 10.0, "the trajectory should move fast"
     assert angle_error <= 2e-6, f"sin/cos of the encoder angles differ by {angle_error}"
     assert velocity_error <= 1e-5 * velocity_scale, f"velocity estimates differ by {velocity_error} rad/s"
