@@ -133,8 +133,8 @@ static void clock_init(void)
     RCC_APB1ENR |= 1u << 28; /* PWR */
     PWR_CR |= 3u << 14;      /* voltage scale 1 */
     FLASH_ACR = (1u << 8) | (1u << 9) | (1u << 10) | 2u; /* prefetch, caches, 2 wait states at 84 MHz */
-    /* HSI 16 MHz / M 16 * N 336 / P 4 = 84 MHz; Q 7 = 48 MHz. */
-    RCC_PLLCFGR = 16u | (336u << 6) | (1u << 16) | (0u << 22) | (7u << 24);
+    /* HSI 16 MHz / M 16 * N 336 / P 4 = 84 MHz; Q 7 = 48 MHz; R 2 (unused, but 0 is not a legal divider). */
+    RCC_PLLCFGR = 16u | (336u << 6) | (1u << 16) | (0u << 22) | (7u << 24) | (2u << 28);
     RCC_CR |= RCC_CR_PLLON;
     while (!(RCC_CR & RCC_CR_PLLRDY)) {
     }
