@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from hydra.errors import HydraException
 
 from rip_torchrl.config import ConfigError
 from rip_torchrl.envs.factory import make_base_env
@@ -121,7 +122,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         save_trajectories(trajectory, args.out / "trajectories.npz")
         plot_trajectories(trajectory, args.out / "trajectories.png", highlight=0)
         print(f"wrote {args.out}/metrics.json, trajectories.npz, trajectories.png")
-    except (BuildError, ConfigError, PlantConfigError, HilError, LinkError, FileNotFoundError) as error:
+    except (BuildError, ConfigError, PlantConfigError, HilError, LinkError, HydraException, FileNotFoundError) as error:
         raise SystemExit(f"rip-hil: error: {error}") from None
 
 

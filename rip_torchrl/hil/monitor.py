@@ -21,6 +21,7 @@ from typing import TextIO
 
 import numpy as np
 import torch
+from hydra.errors import HydraException
 
 from rip_torchrl.envs.factory import make_base_env
 from rip_torchrl.evaluation.files import write_text
@@ -156,7 +157,7 @@ def main(argv: Sequence[str] | None = None) -> None:
                 stream_port(link, recorder, args.duration, args.rate, args.arm)
     except KeyboardInterrupt:
         pass
-    except (BuildError, LinkError, FileNotFoundError) as error:
+    except (BuildError, LinkError, HydraException, FileNotFoundError) as error:
         raise SystemExit(f"rip-monitor: error: {error}") from None
     if args.csv:
         write_text(args.csv, recorder.csv())

@@ -85,3 +85,12 @@ def test_hil_run_writes_rip_eval_files(qemu_image, tmp_path, capsys):
     # The resets are rip-eval's for the same seed.
     expected = cli.seeded_resets(cli.firmware_config(), 2, 0).numpy()
     assert np.allclose(arrays["states"][:, 0], expected)
+
+
+def test_hil_bad_config_and_bad_image_are_clear_errors(tmp_path):
+    with pytest.raises(SystemExit, match="Could not find 'plant/nope'"):
+        cli.main(["plant=nope"])
+    with pytest.raises(SystemExit, match="no such firmware image"):
+        cli.main(["--elf", str(tmp_path / "missing.elf")])
+    with pytest.raises(SystemExit, match=r"env\.sensors\.counts_per_revolution = 0"):
+        cli.main(["env.sensors.counts_per_revolution=0"])
