@@ -6,7 +6,8 @@
 
 Each telemetry frame prints one line: step, state, faults, the eq. 16 observation, action, voltage, and the
 duration of the previous control step on the target (us). Fault reports and command replies print as
-comment lines (#). `--csv` also writes the lines to a file; `--plot` saves angles, velocities and voltage.
+comment lines (#). `--csv` also writes the lines to a file; `--plot` draws angles, velocities and voltage to
+a PNG, redrawn every `--plot-every` s while telemetry arrives and once more at the end.
 """
 
 from __future__ import annotations
@@ -51,17 +52,24 @@ def describe(message: FaultReport | Status) -> str:
 
 
 class Recorder:
-    """Prints telemetry lines as they arrive and keeps them for the CSV file and the plot."""
+    """Prints telemetry lines as they arrive and keeps them for the CSV file and the plot; with `plot_path`,
+    the plot file is redrawn every `plot_every` s while data comes in (an image viewer shows it live)."""
 
-    def __init__(self, stream: TextIO) -> None:
+    def __init__(self, stream: TextIO, plot_path: Path | None = None, plot_every: float = 2.0,
+                 period: float = 0.005) -> None:  # fmt: skip
         self.stream = stream
         self.rows: list[Telemetry] = []
+        self.plot_path, self.plot_every, self.period = plot_path, plot_every, period
+        self._plotted_at = time.monotonic()
         print(",".join(COLUMNS), file=stream, flush=True)
 
     def __call__(self, message: Telemetry | FaultReport | Status) -> None:
         if isinstance(message, Telemetry):
             self.rows.append(message)
             print(telemetry_row(message), file=self.stream, flush=True)
+            if self.plot_path and time.monotonic() - self._plotted_at >= self.plot_every:
+                self.plot(self.plot_path, self.period)
+                self._plotted_at = time.monotonic()
         else:
             print(describe(message), file=self.stream, flush=True)
 
@@ -139,7 +147,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--precision", choices=PRECISIONS, default="f32", help="--qemu: policy build")
     parser.add_argument("--period", type=float, default=0.005, help="control period for the plot's time axis (s)")
     parser.add_argument("--csv", type=Path, default=None, help="also write the telemetry to this CSV file")
-    parser.add_argument("--plot", type=Path, default=None, help="save a plot of the telemetry (PNG)")
+    parser.add_argument("--plot", type=Path, default=None, help="plot the telemetry to this PNG, redrawn as it comes")
+    parser.add_argument("--plot-every", type=float, default=2.0, help="seconds between redraws of --plot")
     parser.add_argument("overrides", nargs="*", help="--qemu: Hydra overrides (plant=...)")
     args = parser.parse_args(argv)
     if not 1 <= args.rate <= 255:
@@ -147,11 +156,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     if bool(args.url) == args.qemu:
         parser.error("give a serial port/URL or --qemu (one of them)")
     torch.set_num_threads(1)
-    recorder = Recorder(sys.stdout)
-    period = args.period
+    recorder = Recorder(sys.stdout, args.plot, args.plot_every, args.period)
     try:
         if args.qemu:
-            period = stream_qemu(recorder, args.precision, args.steps, args.seed, args.overrides)
+            recorder.period = stream_qemu(recorder, args.precision, args.steps, args.seed, args.overrides)
         else:
             with SerialLink.open(args.url, args.baudrate) as link:
                 stream_port(link, recorder, args.duration, args.rate, args.arm)
@@ -162,7 +170,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     if args.csv:
         write_text(args.csv, recorder.csv())
     if args.plot and recorder.rows:
-        recorder.plot(args.plot, period)
+        recorder.plot(args.plot, recorder.period)
 
 
 if __name__ == "__main__":

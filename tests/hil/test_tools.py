@@ -60,7 +60,8 @@ def test_flash_qemu_boots_and_monitor_talks_to_it(qemu_image):
 
 
 def test_monitor_streams_a_qemu_episode(qemu_image, tmp_path, capsys):
-    monitor.main(["--qemu", "--steps", "40", "--csv", str(tmp_path / "t.csv"), "--plot", str(tmp_path / "t.png")])
+    arguments = ["--qemu", "--steps", "40", "--plot-every", "0.2"]
+    monitor.main([*arguments, "--csv", str(tmp_path / "t.csv"), "--plot", str(tmp_path / "t.png")])
     rows = (tmp_path / "t.csv").read_text().strip().splitlines()
     assert rows[0].split(",") == list(monitor.COLUMNS)
     table = np.array([row.split(",") for row in rows[1:]], dtype=float)
