@@ -70,8 +70,8 @@ def check_firmware(ready: Ready, constants: FirmwareConstants) -> None:
 
 
 class HilSession:
-    """Episodes over one link. `env` supplies the plant (simulator, nominal coefficients, sensor model,
-    episode length, arm limit); `seed` seeds the sensor noise."""
+    """Episodes over one link to the firmware that sent `ready`. `env` supplies the plant (simulator,
+    nominal coefficients, sensor model, episode length, arm limit); `seed` seeds the sensor noise."""
 
     def __init__(self, link: SerialLink, ready: Ready, env: RotaryPendulumEnv, seed: int = 0) -> None:
         if env.batch_size != torch.Size([]):
@@ -83,11 +83,19 @@ class HilSession:
                 f"env.action_delay = {env.action_delay}, env.randomization enabled = {env.randomization.enabled}: "
                 "HIL runs the nominal plant in lock-step; set env.action_delay=0 env.randomization.relative_range=0"
             )
+        period_us = round(env.period * 1e6)
+        if (ready.counts_per_revolution, ready.period_us) != (env.sensors.counts_per_revolution, period_us):
+            raise HilError(
+                f"firmware reads {ready.counts_per_revolution} counts/rev at Ts {ready.period_us} us, the env's "
+                f"sensors {env.sensors.counts_per_revolution} counts/rev at {period_us} us: rebuild the firmware"
+            )
         self.link = link
+        self.ready = ready
         self.env = env
         self.generator = torch.Generator().manual_seed(seed)
         self.resolution = env.sensors.resolution
         self.telemetry_sink: Callable[[Telemetry], None] | None = None  # e.g. rip-monitor's printer
+        self._expect(self.link.command(Command.RESET), "RESET")
         self._expect(self.link.command(Command.MODE, Mode.HIL), "MODE HIL")
         self._expect(self.link.command(Command.TELEMETRY, 1), "TELEMETRY 1")
 

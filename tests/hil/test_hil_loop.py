@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 
+from rip_torchrl.envs.factory import make_base_env
 from rip_torchrl.evaluation.metrics import episode_metrics
 from rip_torchrl.export.runtime import CActor
 from rip_torchrl.hil.build import default_policy_dir
@@ -31,6 +32,12 @@ def test_firmware_for_another_plant_is_refused(firmware):
     other = FirmwareConstants.from_config(firmware_config(["plant=qube_servo2"]))
     with pytest.raises(HilError, match="config id"):
         check_firmware(firmware.ready, other)
+
+
+def test_session_refuses_a_firmware_for_other_sensors(firmware, hil_config):
+    finer = make_base_env(firmware_config(["env.sensors.counts_per_revolution=4096"]))
+    with pytest.raises(HilError, match="firmware reads 2048 counts/rev"):
+        HilSession(firmware.link, firmware.ready, finer)
 
 
 def test_lock_step_episodes_from_seeded_resets(firmware, plant_env):
