@@ -26,7 +26,7 @@ from tensordict import TensorDictBase
 from torch import Tensor
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.envs import ExplorationType, RewardSum, TransformedEnv, set_exploration_type
+from torchrl.envs import ExplorationType, InitTracker, RewardSum, TransformedEnv, set_exploration_type
 from torchrl.record.loggers import CSVLogger, Logger, TensorboardLogger
 from tqdm import tqdm
 
@@ -77,9 +77,13 @@ class Progress:
 
 
 def make_training_env(cfg: DictConfig, num_envs: int, seed: int) -> TransformedEnv:
-    """The training env with `episode_reward` (a running episode return) for the stopping rule."""
+    """The training env with `episode_reward` (a running episode return) for the stopping rule.
+
+    `is_init` marks each episode's first step, where OU exploration noise restarts.
+    """
     env = make_env(cfg, batch_size=(num_envs,), seed=seed)
     env.append_transform(RewardSum())
+    env.append_transform(InitTracker())
     return env
 
 

@@ -8,6 +8,8 @@ tau: 0.005                 # soft target update (eq. 14)
 policy_noise: 0.2          # target policy smoothing sigma (eq. 13)
 noise_clip: 0.5            # c of eq. 13
 policy_delay: 2            # actor and target updates every 2 critic updates
+exploration: gaussian      # gaussian (white) | ou (Ornstein-Uhlenbeck, temporally correlated)
 exploration_sigma: 0.1     # Gaussian exploration noise on the action
+exploration_correlation_steps: 30  # ou only: noise correlation time in env steps (0.15 s at 200 Hz)
 loss_function: l2          # squared Bellman error as in eq. 9 (TorchRL defaults to smooth_l1)
 hidden_sizes: [64, 64]     # seed Figs. 5-6: 64-64 ReLU actor and critics

@@ -7,18 +7,27 @@ SAC a tanh-Gaussian one with the same trunk.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
 from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.data import TensorSpec
-from torchrl.modules import MLP, AdditiveGaussianModule, ProbabilisticActor, TanhNormal, ValueOperator
+from torchrl.modules import (
+    MLP,
+    AdditiveGaussianModule,
+    OrnsteinUhlenbeckProcessModule,
+    ProbabilisticActor,
+    TanhNormal,
+    ValueOperator,
+)
 from torchrl.objectives import DDPGLoss, LossModule, SACLoss, SoftUpdate, TD3Loss, ValueEstimators
 
 from rip_torchrl.envs.transforms import OBSERVATION_DIM
 
 ALGORITHMS = ("td3", "ddpg", "sac")
+EXPLORATION_NOISES = ("gaussian", "ou")
 
 
 @dataclass(frozen=True)
@@ -31,7 +40,9 @@ class AlgoConfig:
     policy_noise: float
     noise_clip: float
     policy_delay: int
-    exploration_sigma: float
+    exploration: str  # "gaussian" (white) or "ou" (Ornstein-Uhlenbeck, temporally correlated)
+    exploration_sigma: float  # std of the exploration noise on the normalized action
+    exploration_correlation_steps: float  # "ou": correlation time of the noise in env steps
     loss_function: str
     hidden_sizes: tuple[int, ...]
 
@@ -42,6 +53,10 @@ class AlgoConfig:
             raise ValueError(f"gamma = {self.gamma}: must be in (0, 1)")
         if self.policy_delay < 1:
             raise ValueError(f"policy_delay = {self.policy_delay}: must be >= 1")
+        if self.exploration not in EXPLORATION_NOISES:
+            raise ValueError(f"exploration = {self.exploration!r}: expected one of {', '.join(EXPLORATION_NOISES)}")
+        if self.exploration_correlation_steps < 1:
+            raise ValueError(f"exploration_correlation_steps = {self.exploration_correlation_steps}: must be >= 1")
 
 
 def _trunk(in_features: int, out_features: int, hidden_sizes: tuple[int, ...]) -> MLP:
@@ -80,12 +95,28 @@ def make_critic(algo: AlgoConfig) -> ValueOperator:
 
 
 def make_exploration_policy(algo: AlgoConfig, actor: TensorDictModule, action_spec: TensorSpec) -> TensorDictModule:
-    """What the collector runs: the actor plus Gaussian noise (TD3, DDPG) or the actor's own sampling (SAC)."""
+    """What the collector runs: the actor plus noise (TD3, DDPG) or the actor's own sampling (SAC).
+
+    At 200 Hz a white-noise action averages out within a few steps, long before the arm
+    or the pendulum responds (the seed's armature alone lags by 37 ms); Ornstein-Uhlenbeck
+    noise held over `exploration_correlation_steps` moves the arm far enough to pump the
+    pendulum. OU needs the env's `is_init` flag (`torchrl.envs.InitTracker`) to restart
+    the noise at each reset.
+    """
     if algo.name == "sac":
         return actor
-    noise = AdditiveGaussianModule(
-        spec=action_spec, sigma_init=algo.exploration_sigma, sigma_end=algo.exploration_sigma, annealing_num_steps=1
-    )
+    if algo.exploration == "ou":
+        # Discrete OU with dt = 1 step: x' = x - x / tau + s * N(0, 1), stationary std s * sqrt(tau / 2).
+        tau = algo.exploration_correlation_steps
+        step_std = algo.exploration_sigma * math.sqrt(2.0 / tau)
+        noise = OrnsteinUhlenbeckProcessModule(
+            spec=action_spec, eps_init=1.0, eps_end=1.0, annealing_num_steps=1, theta=1.0 / tau, sigma=step_std,
+            dt=1.0, sigma_min=step_std, n_steps_annealing=1,
+        )  # fmt: skip
+    else:
+        noise = AdditiveGaussianModule(
+            spec=action_spec, sigma_init=algo.exploration_sigma, sigma_end=algo.exploration_sigma, annealing_num_steps=1
+        )
     return TensorDictSequential(actor, noise)
 
 
