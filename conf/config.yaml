@@ -15,13 +15,15 @@ defaults:
 seed: 0
 resume: null               # a run directory to continue from its last checkpoint
 
-train:                     # Table II: max 1000 episodes, window 10, stop at mean return 860
+train:                     # Table II: max 1000 episodes, window 10, stop at a window mean return
   max_episodes: 1000
   window: 10
-  stop_return: 860.0
+  stop_return: 500.0       # the seed's 860 is on its own unpublished reward scale; 500 on reward=default
+                           # means what 860 means on reward=seed_scale (docs/reward.md)
+  stop_success_rate: 1.0   # also stop once the deterministic actor succeeds on every evaluation episode
   max_frames: 1000000      # a hard cap on environment steps
   eval_every_frames: 10000
-  eval_episodes: 20        # deterministic evaluation episodes (seeded resets)
+  eval_episodes: 100       # deterministic evaluation episodes (seeded resets), one batched env
   checkpoint_every_frames: 10000
   threads: 1               # torch intra-op threads
   compile_update: true     # torch.compile the gradient step (~2.5x faster; ~30 s compile at start)

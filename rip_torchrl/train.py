@@ -263,6 +263,8 @@ def train(cfg: DictConfig) -> str:
 
         if window_mean >= settings.train.stop_return:
             reason = f"window mean return {window_mean:.1f} >= {settings.train.stop_return} (the seed's criterion)"
+        elif progress.last_eval_success >= settings.train.stop_success_rate:
+            reason = f"evaluation success rate {progress.last_eval_success:.2f} >= {settings.train.stop_success_rate}"
         elif progress.episodes >= settings.train.max_episodes:
             reason = f"reached max_episodes = {settings.train.max_episodes}"
         elif progress.frames >= settings.train.max_frames:

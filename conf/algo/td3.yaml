@@ -1,15 +1,16 @@
 # TD3 (seed Section II.B): twin critics, clipped double-Q, target policy
 # smoothing, delayed actor updates. Table II leaves gamma, tau and the noises
-# unstated; these are MATLAB's rlTD3AgentOptions defaults except policy_delay,
-# TD3's own 2.
+# unstated: gamma and the target smoothing are MATLAB's rlTD3AgentOptions
+# defaults, policy_delay TD3's own 2; tau (MATLAB 0.005) and the exploration
+# (MATLAB: white Gaussian 0.1) are ours, see BENCHMARKS.md for what they changed.
 name: td3
 gamma: 0.99
-tau: 0.005                 # soft target update (eq. 14)
+tau: 0.01                  # soft target update (eq. 14)
 policy_noise: 0.2          # target policy smoothing sigma (eq. 13)
 noise_clip: 0.5            # c of eq. 13
 policy_delay: 2            # actor and target updates every 2 critic updates
-exploration: gaussian      # gaussian (white) | ou (Ornstein-Uhlenbeck, temporally correlated)
-exploration_sigma: 0.1     # Gaussian exploration noise on the action
+exploration: ou            # gaussian (white) | ou (Ornstein-Uhlenbeck, temporally correlated)
+exploration_sigma: 0.3     # std of the exploration noise on the normalized action
 exploration_correlation_steps: 30  # ou only: noise correlation time in env steps (0.15 s at 200 Hz)
 loss_function: l2          # squared Bellman error as in eq. 9 (TorchRL defaults to smooth_l1)
 hidden_sizes: [64, 64]     # seed Figs. 5-6: 64-64 ReLU actor and critics

@@ -54,6 +54,7 @@ class TrainConfig:
     max_episodes: int
     window: int
     stop_return: float
+    stop_success_rate: float
     max_frames: int
     eval_every_frames: int
     eval_episodes: int
