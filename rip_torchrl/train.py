@@ -208,6 +208,7 @@ def train(cfg: DictConfig) -> str:
     next_checkpoint = progress.frames + settings.train.checkpoint_every_frames
     next_log = progress.frames + settings.logger.log_every_frames
     losses: dict[str, Tensor] = {}
+    returns_since_log: list[float] = []
     reason = ""
     update = make_update(loss, actor_optimizer, critic_optimizer, critic_loss_keys(settings.algo),
                          settings.optim.grad_clip, settings.train.compile_update)  # fmt: skip
@@ -218,6 +219,7 @@ def train(cfg: DictConfig) -> str:
         finished = batch["next", "done"].squeeze(-1)
         new_returns = batch["next", "episode_reward"][finished].flatten().tolist()
         progress.episodes += len(new_returns)
+        returns_since_log.extend(new_returns)
         progress.recent_returns = (progress.recent_returns + new_returns)[-settings.train.window :]
 
         if progress.frames >= settings.collector.init_random_frames:
@@ -246,8 +248,10 @@ def train(cfg: DictConfig) -> str:
             next_log += settings.logger.log_every_frames
             for name, value in losses.items():
                 logger.log_scalar(f"train/{name}", value.item(), step=progress.frames)
-            if new_returns:
-                logger.log_scalar("train/episode_return", sum(new_returns) / len(new_returns), step=progress.frames)
+            if returns_since_log:
+                mean_return = sum(returns_since_log) / len(returns_since_log)
+                logger.log_scalar("train/episode_return", mean_return, step=progress.frames)
+                returns_since_log.clear()
             logger.log_scalar("train/window_mean_return", max(window_mean, -1e9), step=progress.frames)
             logger.log_scalar("train/episodes", progress.episodes, step=progress.frames)
             # env steps per second since the previous log line (the compile warm-up stays in its own interval)
