@@ -21,6 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import torch
 from report import commit, machine, replace_block, today
 
 RANDOM_FRAMES = 5000  # conf/collector/default.yaml init_random_frames: SB3's learning_starts matches it
@@ -159,6 +160,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--update", type=Path, help="BENCHMARKS.md to rewrite")
     args = parser.parse_args()
+    # Every timed run is a one-thread subprocess; the rows' machine column reads this process's count.
+    torch.set_num_threads(1)
     if args.mode == "sb3-once":
         print(sb3_steps_per_second(args.throughput_frames))
         return
