@@ -96,7 +96,6 @@ def sb3_steps_per_second(frames: int) -> float:
     """Env-steps/s of SB3 TD3 on `rip_torchrl/SwingUp-v0` over `frames` steps after learning_starts."""
     import gymnasium
     import numpy as np
-    import torch
     from stable_baselines3 import TD3
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.noise import NormalActionNoise
