@@ -39,7 +39,7 @@ test: $(STAMP) toolchain lint
 # Cross-compiler, newlib and QEMU for the firmware and its tests; installed only when missing (CI runs as root).
 toolchain:
 	@if command -v arm-none-eabi-gcc >/dev/null && command -v qemu-system-arm >/dev/null; then :; else \
-		apt-get update && apt-get install -y --no-install-recommends \
+		apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends \
 			gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm; fi
 
 # Firmware images for QEMU and the STM32F4 board, both policy precisions; prints flash/RAM, fails above budget.
