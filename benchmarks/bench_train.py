@@ -24,7 +24,10 @@ from pathlib import Path
 import torch
 from report import commit, machine, replace_block, today
 
-RANDOM_FRAMES = 5000  # conf/collector/default.yaml init_random_frames: SB3's learning_starts matches it
+from rip_torchrl.config import compose_config
+
+# rip-train's random warm-up frames; SB3's learning_starts is set to the same number.
+RANDOM_FRAMES = compose_config().collector.init_random_frames
 
 
 def _row(what: str, result: str) -> str:
