@@ -43,6 +43,7 @@ from rip_torchrl.rl.agents import (
     make_loss,
 )
 from rip_torchrl.rl.settings import Settings
+from rip_torchrl.rl.smoothness import make_smoothness_penalty
 from rip_torchrl.task.success import swing_up_success
 
 # What the losses read; everything else the env emits stays out of the buffer.
@@ -211,7 +212,8 @@ def train(cfg: DictConfig) -> str:
     returns_since_log: list[float] = []
     reason = ""
     update = make_update(loss, actor_optimizer, critic_optimizer, critic_loss_keys(settings.algo),
-                         settings.optim.grad_clip, settings.train.compile_update)  # fmt: skip
+                         settings.optim.grad_clip, settings.train.compile_update,
+                         make_smoothness_penalty(settings.algo, actor.module))  # fmt: skip
     for batch in collector:
         batch = batch.reshape(-1)
         progress.frames += batch.numel()
@@ -289,8 +291,12 @@ def train(cfg: DictConfig) -> str:
 
 
 def make_update(loss, actor_optimizer, critic_optimizer, critic_keys: tuple[str, ...], grad_clip: float,
-                compile_update: bool) -> Callable[[TensorDictBase, bool], dict[str, Tensor]]:  # fmt: skip
+                compile_update: bool, actor_penalty: Callable[[TensorDictBase], Tensor] | None = None,
+                ) -> Callable[[TensorDictBase, bool], dict[str, Tensor]]:  # fmt: skip
     """`update(sample, update_actor)`: one critic step, and with `update_actor` one actor step too.
+
+    `actor_penalty(sample)` (the smoothness terms) is added to the actor's loss and logged as
+    `loss_smoothness`.
 
     TorchRL's losses detach the critic inside the actor loss and the actor
     inside the critic target, so one backward pass gives each network its own
@@ -305,8 +311,12 @@ def make_update(loss, actor_optimizer, critic_optimizer, critic_keys: tuple[str,
     def update(sample: TensorDictBase, update_actor: bool) -> dict[str, Tensor]:
         loss_values = loss(sample)
         total = sum(loss_values[key] for key in critic_keys)
+        logged = {key: loss_values[key] for key in ("loss_actor", *critic_keys)}
         if update_actor:
             total = total + loss_values["loss_actor"]
+            if actor_penalty is not None:
+                logged["loss_smoothness"] = actor_penalty(sample)
+                total = total + logged["loss_smoothness"]
         critic_optimizer.zero_grad(set_to_none=True)
         actor_optimizer.zero_grad(set_to_none=True)
         total.backward()
@@ -315,7 +325,7 @@ def make_update(loss, actor_optimizer, critic_optimizer, critic_keys: tuple[str,
         if update_actor:
             torch.nn.utils.clip_grad_norm_(actor_params, grad_clip)
             actor_optimizer.step()
-        return {key: loss_values[key].detach() for key in ("loss_actor", *critic_keys)}
+        return {key: value.detach() for key, value in logged.items()}
 
     return torch.compile(update) if compile_update else update
 

@@ -45,6 +45,11 @@ class AlgoConfig:
     exploration_correlation_steps: float  # "ou": correlation time of the noise in env steps
     loss_function: str
     hidden_sizes: tuple[int, ...]
+    # Action-smoothness penalties on the actor loss (rip_torchrl/rl/smoothness.py); 0 turns one off.
+    # The defaults are off so that runs started before these keys existed resume unchanged.
+    smoothness_spatial_weight: float = 0.0
+    smoothness_temporal_weight: float = 0.0
+    smoothness_observation_std: tuple[float, ...] = (0.0,) * OBSERVATION_DIM  # spatial perturbation per feature
 
     def __post_init__(self) -> None:
         if self.name not in ALGORITHMS:
@@ -57,6 +62,15 @@ class AlgoConfig:
             raise ValueError(f"exploration = {self.exploration!r}: expected one of {', '.join(EXPLORATION_NOISES)}")
         if self.exploration_correlation_steps < 1:
             raise ValueError(f"exploration_correlation_steps = {self.exploration_correlation_steps}: must be >= 1")
+        for key in ("smoothness_spatial_weight", "smoothness_temporal_weight"):
+            if getattr(self, key) < 0:
+                raise ValueError(f"{key} = {getattr(self, key)}: must be >= 0")
+        std = self.smoothness_observation_std
+        if len(std) != OBSERVATION_DIM or any(value < 0 for value in std):
+            raise ValueError(
+                f"smoothness_observation_std = {list(std)}: expected {OBSERVATION_DIM} values >= 0, "
+                "one per observation feature"
+            )
 
 
 def _trunk(in_features: int, out_features: int, hidden_sizes: tuple[int, ...]) -> MLP:

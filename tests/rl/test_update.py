@@ -1,4 +1,4 @@
-"""The gradient step: compiled and eager compute the same updates."""
+"""The gradient step (critics, actor, smoothness penalty): compiled and eager compute the same updates."""
 
 import copy
 
@@ -8,6 +8,7 @@ import torch._inductor.config
 from rip_torchrl.config import compose_config
 from rip_torchrl.rl.agents import actor_parameters, critic_parameters, make_actor, make_critic, make_loss
 from rip_torchrl.rl.settings import Settings
+from rip_torchrl.rl.smoothness import make_smoothness_penalty
 from rip_torchrl.train import TRANSITION_KEYS, make_training_env, make_update
 
 
@@ -18,7 +19,7 @@ def _learner(settings: Settings, action_spec, compile_update: bool):
     actor_optimizer = torch.optim.Adam(actor_parameters(loss), lr=settings.optim.actor_lr)
     critic_optimizer = torch.optim.Adam(critic_parameters(settings.algo, loss), lr=settings.optim.critic_lr)
     update = make_update(loss, actor_optimizer, critic_optimizer, ("loss_qvalue",), settings.optim.grad_clip,
-                         compile_update)  # fmt: skip
+                         compile_update, make_smoothness_penalty(settings.algo, actor.module))  # fmt: skip
     return loss, update
 
 
@@ -30,7 +31,8 @@ def _seeded(update, batch, step: int):
 # TD3's target policy smoothing draws noise; inductor has its own RNG unless it falls back to eager's.
 @torch._inductor.config.patch(fallback_random=True)
 def test_compiled_update_matches_eager():
-    cfg = compose_config([])
+    cfg = compose_config(["algo.smoothness_spatial_weight=1.0", "algo.smoothness_temporal_weight=0.1",
+                          "algo.smoothness_observation_std=[0.01,0.01,0.3,0.01,0.01,0.3,0.0]"])  # fmt: skip
     settings = Settings.from_config(cfg)
     env = make_training_env(cfg, num_envs=4, seed=0)
     with torch.no_grad():
@@ -40,6 +42,7 @@ def test_compiled_update_matches_eager():
     learners = [_learner(settings, env.action_spec_unbatched, compile_update) for compile_update in (False, True)]
     for step, batch in enumerate(batches):
         eager, compiled = (_seeded(update, copy.deepcopy(batch), step) for _, update in learners)
+        assert ("loss_smoothness" in eager) == (step % 2 == 1), "the penalty rides with the actor step"
         for key in eager:
             torch.testing.assert_close(compiled[key], eager[key], rtol=1e-4, atol=1e-5, msg=f"step {step}: {key}")
     (eager_loss, _), (compiled_loss, _) = learners
