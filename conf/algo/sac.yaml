@@ -4,3 +4,6 @@ defaults:
   - _self_
 name: sac
 policy_delay: 1
+# The smoothness penalties act on a deterministic actor's output; SAC's stochastic actor goes without.
+smoothness_spatial_weight: 0.0
+smoothness_temporal_weight: 0.0
