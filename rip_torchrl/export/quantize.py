@@ -333,7 +333,6 @@ def quantize_mlp(
     first_layer_weight_bits: int = 16,
     rounding: str = "gptq",
     equalization: float = 1.0,
-    output_layer_weight_bits: int = 8,
 ) -> QuantizedMLP:
     """Post-training quantization of ReLU layers + final linear layer, calibrated on the given observations.
 
@@ -350,10 +349,8 @@ def quantize_mlp(
         raise QuantizationError("calibration observations hold NaN or inf")
     if rounding not in ROUNDINGS:
         raise QuantizationError(f"rounding = {rounding!r}: expected one of {', '.join(ROUNDINGS)}")
-    for name, bits in (("first_layer_weight_bits", first_layer_weight_bits),
-                       ("output_layer_weight_bits", output_layer_weight_bits)):  # fmt: skip
-        if bits not in WEIGHT_DTYPES:
-            raise QuantizationError(f"{name} = {bits}: expected 8 or 16")
+    if first_layer_weight_bits not in WEIGHT_DTYPES:
+        raise QuantizationError(f"first_layer_weight_bits = {first_layer_weight_bits}: expected 8 or 16")
     input_code_max = (1 << (input_bits - 1)) - 1
     # int32 accumulation of the first layer: |input code| * |weight code| * inputs must stay below 2^31.
     first_code_max = (1 << (first_layer_weight_bits - 1)) - 1
@@ -378,7 +375,7 @@ def quantize_mlp(
     quantized: list[QuantizedLayer] = []
     for index, layer in enumerate(layers):
         last = index == len(layers) - 1
-        bits = first_layer_weight_bits if index == 0 else output_layer_weight_bits if last else 8
+        bits = first_layer_weight_bits if index == 0 else 8
         code_max = (1 << (bits - 1)) - 1
         weight = layer.weight.astype(np.float64)
         if index == 0:
