@@ -27,11 +27,13 @@ export:
   # 80 %-success actor (docs/export.md), so 0 (the issue's "same success rate") flags rounding noise.
   success_rate_tolerance: 0.02
   arm_optimization: [-O3, -funroll-loops]  # arm-none-eabi-gcc flags for the flash/RAM report
-  # The int8 model (docs/export.md): input_bits=8 first_layer_weight_bits=8 rounding=nearest
-  # equalizations=[0] is the plain CMSIS-NN int8 scheme; the defaults keep the observation's dynamic range
-  # in the first layer and cut the int8 error of a 60k-frame TD3 actor ~8x.
+  # The integer model (docs/export.md): input_bits=8 first_layer_weight_bits=8 activation_bits=8
+  # rounding=nearest equalizations=[0] is the plain CMSIS-NN int8 scheme; the defaults keep the
+  # observation's dynamic range in the first layer and the hidden activations in int16 (TFLite's 16x8
+  # mode): the shipped actor measured p99 |int8 - float| 0.30 plain, 0.042 with int8 activations, 0.02 so.
   input_bits: 12           # per-feature input codes (2..16)
-  first_layer_weight_bits: 16  # 8 or 16; every later layer has int8 weights and int8 activations
+  first_layer_weight_bits: 16  # 8 or 16; every later layer has int8 weights
+  activation_bits: 16      # hidden ReLU activations: 8 (int8, CMSIS-NN s8) or 16 (int16, CMSIS-NN s16)
   rounding: gptq           # nearest | gptq (error-compensating rounding on the calibration inputs)
   equalizations: [0.0, 0.25, 0.5, 0.75, 1.0]  # hidden-range equalization exponents tried; the best is kept
 

@@ -16,8 +16,6 @@ import numpy as np
 from rip_torchrl.envs.transforms import OBSERVATION_KEYS
 from rip_torchrl.export.quantize import (
     ACTION_CODE_MAX,
-    HIDDEN_ZERO_POINT,
-    INT8_MAX,
     OUTPUT_CODE_MAX,
     TANH_STEP_BITS,
     QuantizedMLP,
@@ -201,13 +199,15 @@ def _c_int(bits: int) -> str:
 def render_int8_source(model: QuantizedMLP, constants: PolicyConstants) -> str:
     """`rip_policy_q8.c`: integer weights, int32 folded biases, requantization and the Q15 tanh table."""
     input_type = _c_int(8 if model.input_bits <= 8 else 16)
+    hidden_type = _c_int(model.activation_bits)
     code_max = model.input_code_max
     parts = [
         _banner(
             constants,
             f"Int8 policy: per-feature {model.input_bits}-bit input codes, "
-            f"{model.layers[0].weight_bits}-bit first-layer weights, int8 weights and\n"
-            " * activations after it, int32 multiplier + shift requantization (CMSIS-NN single rounding),\n"
+            f"{model.layers[0].weight_bits}-bit first-layer weights, int8 weights after it,\n"
+            f" * {model.activation_bits}-bit hidden activations, int32 multiplier + shift requantization "
+            "(CMSIS-NN single rounding),\n"
             " * Q3.12 output through a Q15 tanh table. Bit-exact with rip_torchrl.export.quantize.QuantizedMLP.act.",
         ),
         f'#include "{HEADER_NAME}"\n',
@@ -231,7 +231,7 @@ def render_int8_source(model: QuantizedMLP, constants: PolicyConstants) -> str:
         parts.append(_array("int32_t", f"M{index}", layer.multiplier, _int_literal))
         parts.append(_array("int8_t", f"S{index}", layer.shift, _int_literal))
         parts.append("\n")
-    zero = HIDDEN_ZERO_POINT
+    zero, hidden_max = model.hidden_zero_point, model.hidden_code_max
     parts.append(f"/* Q15 tanh(k / 16), k = 0..{len(model.tanh_table) - 1}. */\n")
     parts.append(_array("int16_t", "TANH_Q15", model.tanh_table, _int_literal))
     parts.append(
@@ -244,11 +244,11 @@ def render_int8_source(model: QuantizedMLP, constants: PolicyConstants) -> str:
         "    return (int32_t)(((product >> (total_shift - 1)) + 1) >> 1);\n"
         "}\n"
         "\n"
-        "/* The int8 code of a ReLU output: requantized, plus the zero point, clamped (the clamp is the ReLU). */\n"
-        "static int8_t hidden_code(int32_t acc, int32_t multiplier, int32_t shift)\n"
+        "/* The code of a ReLU output: requantized, plus the zero point, clamped (the clamp is the ReLU). */\n"
+        f"static {hidden_type} hidden_code(int32_t acc, int32_t multiplier, int32_t shift)\n"
         "{\n"
         f"    const int32_t code = requantize(acc, multiplier, shift) + ({zero});\n"
-        f"    return (int8_t)(code > {INT8_MAX} ? {INT8_MAX} : (code < {zero} ? {zero} : code));\n"
+        f"    return ({hidden_type})(code > {hidden_max} ? {hidden_max} : (code < {zero} ? {zero} : code));\n"
         "}\n"
         "\n"
         "float rip_policy_act(const float obs[RIP_POLICY_OBS_DIM])\n"
@@ -256,7 +256,7 @@ def render_int8_source(model: QuantizedMLP, constants: PolicyConstants) -> str:
         f"    {input_type} obs_code[RIP_POLICY_OBS_DIM];\n"
     )
     for index, layer in enumerate(model.layers[:-1]):
-        parts.append(f"    int8_t h{index}[{layer.weight.shape[0]}];\n")
+        parts.append(f"    {hidden_type} h{index}[{layer.weight.shape[0]}];\n")
     parts.append(
         "    int32_t z = 0, magnitude, index, fraction, value;\n"
         "    int o, i;\n"
@@ -273,10 +273,6 @@ def render_int8_source(model: QuantizedMLP, constants: PolicyConstants) -> str:
     source = "obs_code"
     for index, layer in enumerate(model.layers):
         last = index == len(model.layers) - 1
-        if not last and layer.output_zero_point != HIDDEN_ZERO_POINT:
-            raise ValueError(
-                f"layer {index}: hidden zero point {layer.output_zero_point}, expected {HIDDEN_ZERO_POINT}"
-            )
 
         def store(k: int, index: int = index, last: bool = last) -> str:
             if last:

@@ -65,6 +65,7 @@ class ExportSettings:
     arm_optimization: tuple[str, ...]
     input_bits: int
     first_layer_weight_bits: int
+    activation_bits: int
     rounding: str
     equalizations: tuple[float, ...]
     success_rate_tolerance: float
@@ -81,6 +82,8 @@ class ExportSettings:
                 raise ValueError(f"{name} = {getattr(self, name)}: must be > 0")
         if not 0 <= self.success_rate_tolerance < 1:
             raise ValueError(f"success_rate_tolerance = {self.success_rate_tolerance}: must be in [0, 1)")
+        if self.activation_bits not in (8, 16):
+            raise ValueError(f"activation_bits = {self.activation_bits}: expected 8 or 16")
         if not self.equalizations or not all(isinstance(e, (int, float)) and 0 <= e <= 1 for e in self.equalizations):
             raise ValueError(f"equalizations = {list(self.equalizations)}: expected exponents in [0, 1]")
 
@@ -284,11 +287,13 @@ def run_export(cfg: DictConfig) -> dict[str, Any]:
         tuple(float(e) for e in settings.equalizations),
         input_bits=settings.input_bits,
         first_layer_weight_bits=settings.first_layer_weight_bits,
+        activation_bits=settings.activation_bits,
         rounding=settings.rounding,
     )
     quantization = {
         "input_bits": settings.input_bits,
         "first_layer_weight_bits": settings.first_layer_weight_bits,
+        "activation_bits": settings.activation_bits,
         "rounding": settings.rounding,
         **quantization,
     }

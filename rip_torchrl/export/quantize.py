@@ -12,7 +12,10 @@ The scheme, layer by layer (`docs/export.md` has the derivation and the measurem
   The codes are rounded to nearest, or by GPTQ (``rounding="gptq"``): column by column, each rounding
   error is compensated on the not yet rounded weights through the inverse Gram matrix of the layer's
   calibration inputs, which minimizes the layer's output error on them.
-- Hidden activations: int8 with zero point -128 and scale ``max(relu output) / 255``. The float
+- Hidden activations: int8 with zero point -128 and scale ``max(relu output) / 255`` (CMSIS-NN's
+  s8 kernels), or with ``activation_bits=16`` int16 with zero point 0 and scale
+  ``max(relu output) / 32767`` (TFLite's 16x8 mode, CMSIS-NN's s16 kernels: int8 weights, int16
+  activations), for actors whose int8 activations cost more than the error budget. The float
   network may first be rescaled (ReLU is positively homogeneous: unit i of a hidden layer divided by
   s_i, the next layer's column i multiplied by s_i, s_i = (range_i / max range)^equalization): at 1
   every hidden unit spans the same range, so the per-tensor activation scale is as fine as a per-unit
@@ -46,13 +49,16 @@ from onnx import TensorProto, helper, numpy_helper
 from rip_torchrl.evaluation.files import write_text
 from rip_torchrl.export.source import DenseLayer
 
-FORMAT = "rip_torchrl.int8_mlp/2"
+FORMAT = "rip_torchrl.int8_mlp/3"
 INT8_MAX = 127
 WEIGHT_DTYPES = {8: np.int8, 16: np.int16}
 ROUNDINGS = ("nearest", "gptq")
 QDQ_INT16_OPSET = 21  # QuantizeLinear/DequantizeLinear on int16
 GPTQ_DAMPING = 0.01  # of the mean diagonal of the Gram matrix: keeps its inverse well conditioned
-HIDDEN_ZERO_POINT = -128  # ReLU outputs: real 0 is the lowest code
+# Hidden (ReLU) activation codes by bit width: (zero point, largest code). int8: real 0 is the lowest
+# code; int16: symmetric as TFLite's 16x8 scheme, so ReLU outputs use the codes 0..32767.
+HIDDEN_CODES = {8: (-128, 127), 16: (0, 32767)}
+ACTIVATION_DTYPES = {8: np.int8, 16: np.int16}
 OUTPUT_FRACTION_BITS = 12  # Q3.12 pre-activation of the output layer
 OUTPUT_CODE_MAX = 32767
 TANH_STEP_BITS = 8  # table step 2^8 Q12 codes = 1/16
@@ -87,14 +93,15 @@ class QuantizedLayer:
         """The bias with the input zero point folded in: acc = folded_bias + sum_j w * q_j (int64 [out])."""
         return self.bias.astype(np.int64) - self.input_zero_point * self.weight.astype(np.int64).sum(axis=1)
 
-    def forward(self, codes: np.ndarray) -> np.ndarray:
-        """Input codes [N, in] -> output codes [N, out] (int64): int8 activations, or Q3.12 for the last layer."""
+    def forward(self, codes: np.ndarray, code_max: int) -> np.ndarray:
+        """Input codes [N, in] -> output codes [N, out] (int64): hidden activation codes clamped to
+        [zero point, `code_max`], or Q3.12 for the last layer."""
         accumulator = codes.astype(np.int64) @ self.weight.astype(np.int64).T + self.folded_bias
         _check_int32(accumulator, "accumulator")
         requantized = requantize(accumulator, self.multiplier, self.shift)
         if self.output_zero_point is None:
             return np.clip(requantized, -OUTPUT_CODE_MAX, OUTPUT_CODE_MAX)
-        return np.clip(requantized + self.output_zero_point, self.output_zero_point, INT8_MAX)
+        return np.clip(requantized + self.output_zero_point, self.output_zero_point, code_max)
 
 
 @dataclass(frozen=True)
@@ -105,6 +112,15 @@ class QuantizedMLP:
     input_inv_scale: np.ndarray  # float32 [in]
     layers: tuple[QuantizedLayer, ...]
     tanh_table: np.ndarray  # int32 [TANH_TABLE_SIZE], Q15 values of tanh(k / 16)
+    activation_bits: int = 8  # hidden activation codes: 8 (int8) or 16 (int16, TFLite's 16x8 scheme)
+
+    @property
+    def hidden_zero_point(self) -> int:
+        return HIDDEN_CODES[self.activation_bits][0]
+
+    @property
+    def hidden_code_max(self) -> int:
+        return HIDDEN_CODES[self.activation_bits][1]
 
     @property
     def input_code_max(self) -> int:
@@ -123,7 +139,7 @@ class QuantizedMLP:
         """int32 [N, 1] Q15 action codes, exactly what `rip_policy_q8.c` computes."""
         codes = self.quantize_observation(observation)
         for layer in self.layers:
-            codes = layer.forward(codes)
+            codes = layer.forward(codes, self.hidden_code_max)
         return tanh_q15(codes, self.tanh_table).astype(np.int32)
 
     def act(self, observation: np.ndarray) -> np.ndarray:
@@ -135,6 +151,7 @@ class QuantizedMLP:
         document = {
             "format": FORMAT,
             "input_bits": self.input_bits,
+            "activation_bits": self.activation_bits,
             "input_inv_scale": [float(v) for v in self.input_inv_scale],
             "tanh_table_q15": [int(v) for v in self.tanh_table],
             "layers": [
@@ -174,6 +191,7 @@ class QuantizedMLP:
             layers = tuple(_layer_from_mapping(entry) for entry in document["layers"])
             model = cls(
                 input_bits=int(document["input_bits"]),
+                activation_bits=int(document["activation_bits"]),
                 input_inv_scale=np.asarray(document["input_inv_scale"], dtype=np.float32),
                 layers=layers,
                 tanh_table=np.asarray(document["tanh_table_q15"], dtype=np.int32),
@@ -189,7 +207,10 @@ class QuantizedMLP:
         return model
 
     def check(self) -> None:
-        """Shapes chain from layer to layer and the table has its fixed size."""
+        """Shapes chain from layer to layer, the hidden zero points fit the activation width and the
+        table has its fixed size."""
+        if self.activation_bits not in HIDDEN_CODES:
+            raise QuantizationError(f"activation_bits = {self.activation_bits}: expected 8 or 16")
         width = self.input_inv_scale.shape[0]
         for index, layer in enumerate(self.layers):
             out_features, in_features = layer.weight.shape
@@ -198,6 +219,12 @@ class QuantizedMLP:
             for name in ("weight_scale", "bias", "multiplier", "shift"):
                 if getattr(layer, name).shape != (out_features,):
                     raise QuantizationError(f"layers[{index}].{name} must have {out_features} entries")
+            last = index == len(self.layers) - 1
+            if not last and layer.output_zero_point != self.hidden_zero_point:
+                raise QuantizationError(
+                    f"layers[{index}].output_zero_point = {layer.output_zero_point}: {self.activation_bits}-bit "
+                    f"activations use {self.hidden_zero_point}"
+                )
             width = out_features
         if self.tanh_table.shape != (TANH_TABLE_SIZE,):
             raise QuantizationError(f"tanh_table_q15 must have {TANH_TABLE_SIZE} entries")
@@ -333,6 +360,7 @@ def quantize_mlp(
     first_layer_weight_bits: int = 16,
     rounding: str = "gptq",
     equalization: float = 1.0,
+    activation_bits: int = 16,
 ) -> QuantizedMLP:
     """Post-training quantization of ReLU layers + final linear layer, calibrated on the given observations.
 
@@ -359,6 +387,9 @@ def quantize_mlp(
             f"input_bits = {input_bits} with {first_layer_weight_bits}-bit first-layer weights and {in_features} "
             "inputs overflows the int32 accumulator (or is outside 2..16)"
         )
+    if activation_bits not in HIDDEN_CODES:
+        raise QuantizationError(f"activation_bits = {activation_bits}: expected 8 or 16")
+    hidden_zero_point, hidden_code_max = HIDDEN_CODES[activation_bits]
     if not 0.0 <= equalization <= 1.0:
         raise QuantizationError(f"equalization = {equalization}: expected an exponent in [0, 1]")
     if equalization > 0:
@@ -396,8 +427,8 @@ def quantize_mlp(
         else:
             activation = np.maximum(activation, 0.0)
             peak = activation.max()
-            output_scale = float(peak / (INT8_MAX - HIDDEN_ZERO_POINT)) if peak > 0 else 1.0
-            output_zero_point = HIDDEN_ZERO_POINT
+            output_scale = float(peak / (hidden_code_max - hidden_zero_point)) if peak > 0 else 1.0
+            output_zero_point = hidden_zero_point
             ratios = accumulator_scale / output_scale
         multipliers, shifts = zip(*(quantize_multiplier(float(r)) for r in ratios), strict=True)
         quantized.append(
@@ -414,10 +445,14 @@ def quantize_mlp(
             )
         )
         if not last:
-            codes = quantized[-1].forward(codes)
+            codes = quantized[-1].forward(codes, hidden_code_max)
             input_scale, input_zero_point = output_scale, output_zero_point
     model = QuantizedMLP(
-        input_bits=input_bits, input_inv_scale=input_inv_scale, layers=tuple(quantized), tanh_table=tanh_table()
+        input_bits=input_bits,
+        input_inv_scale=input_inv_scale,
+        layers=tuple(quantized),
+        tanh_table=tanh_table(),
+        activation_bits=activation_bits,
     )
     model.check()
     return model
@@ -462,9 +497,9 @@ def qdq_onnx(model: QuantizedMLP, opset: int, metadata: dict[str, str]) -> onnx.
     QuantizeLinear half to even, saturates input codes at the int8/int16 limits (the integer model at
     +-(2^(input_bits-1) - 1)), computes the layers in float on dequantized values and applies float
     tanh, so its actions differ from `QuantizedMLP.act` by up to a few int8 steps. int16 tensors
-    (inputs above 8 bits, a 16-bit first layer) need opset 21, which the file then declares.
+    (inputs above 8 bits, a 16-bit first layer, int16 activations) need opset 21, which the file then declares.
     """
-    wide = model.input_bits > 8 or any(layer.weight_bits > 8 for layer in model.layers)
+    wide = model.input_bits > 8 or model.activation_bits > 8 or any(layer.weight_bits > 8 for layer in model.layers)
     opset = max(opset, QDQ_INT16_OPSET) if wide else opset
     nodes: list[onnx.NodeProto] = []
     initializers: list[onnx.TensorProto] = []
@@ -506,7 +541,10 @@ def qdq_onnx(model: QuantizedMLP, opset: int, metadata: dict[str, str]) -> onnx.
             continue
         nodes.append(helper.make_node("Relu", [f"layer{index}_linear"], [f"layer{index}_relu"]))
         scale = constant(f"layer{index}_output_scale", np.asarray(layer.output_scale, dtype=np.float32))
-        zero_point = constant(f"layer{index}_output_zero", np.asarray(layer.output_zero_point, dtype=np.int8))
+        zero_point = constant(
+            f"layer{index}_output_zero",
+            np.asarray(layer.output_zero_point, dtype=ACTIVATION_DTYPES[model.activation_bits]),
+        )
         nodes.append(helper.make_node("QuantizeLinear", [f"layer{index}_relu", scale, zero_point], [f"layer{index}_q"]))
         current = f"layer{index + 1}_input"
         nodes.append(helper.make_node("DequantizeLinear", [f"layer{index}_q", scale, zero_point], [current]))

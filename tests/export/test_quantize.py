@@ -70,7 +70,8 @@ def test_weights_are_symmetric_per_output_channel_int8_after_the_first_layer_and
         assert layer.weight_scale.shape == (layer.weight.shape[0],)
         assert np.all((layer.multiplier >= 2**30) & (layer.multiplier.astype(np.int64) < 2**31))
     hidden = model.layers[:-1]
-    assert all(layer.output_zero_point == -128 for layer in hidden), "ReLU outputs use zero point -128"
+    assert model.activation_bits == 16, "default: int16 hidden activations (conf/export.yaml)"
+    assert all(layer.output_zero_point == 0 for layer in hidden), "int16 ReLU outputs use zero point 0"
 
 
 def test_int8_action_is_within_0_03_of_the_float_action_at_the_99th_percentile(
@@ -126,7 +127,7 @@ def float_layers(actor_network):
 
 
 def test_plain_int8_scheme_uses_the_full_symmetric_range_of_every_row(float_layers, closed_loop_obs):
-    model = quantize_mlp(float_layers, closed_loop_obs, input_bits=8, first_layer_weight_bits=8,
+    model = quantize_mlp(float_layers, closed_loop_obs, input_bits=8, first_layer_weight_bits=8, activation_bits=8,
                          rounding="nearest", equalization=0.0)  # fmt: skip
     assert model.quantize_observation(closed_loop_obs).max() == 127
     for index, layer in enumerate(model.layers):
@@ -164,8 +165,21 @@ def test_gptq_rounding_has_a_smaller_layer_output_error_than_nearest(float_layer
 @pytest.mark.parametrize(
     "settings",
     [
-        {"input_bits": 8, "first_layer_weight_bits": 8, "rounding": "nearest", "equalization": 0.0},
-        {"input_bits": 16, "first_layer_weight_bits": 8, "rounding": "gptq", "equalization": 1.0},
+        {
+            "input_bits": 8,
+            "first_layer_weight_bits": 8,
+            "activation_bits": 8,
+            "rounding": "nearest",
+            "equalization": 0.0,
+        },
+        {"input_bits": 16, "first_layer_weight_bits": 8, "activation_bits": 8, "rounding": "gptq", "equalization": 1.0},
+        {
+            "input_bits": 8,
+            "first_layer_weight_bits": 16,
+            "activation_bits": 16,
+            "rounding": "nearest",
+            "equalization": 0.0,
+        },
     ],
 )
 def test_other_integer_settings_stay_bit_exact_in_c(tmp_path, float_layers, closed_loop_obs, settings):
@@ -185,7 +199,7 @@ def test_default_scheme_keeps_a_high_gain_actor_within_0_03(float_layers, closed
     for index, layer in enumerate(steep):
         reference = reference @ layer.weight.T.astype(np.float64) + layer.bias
         reference = np.maximum(reference, 0) if index < len(steep) - 1 else np.tanh(reference)
-    plain = quantize_mlp(steep, closed_loop_obs, input_bits=8, first_layer_weight_bits=8,
+    plain = quantize_mlp(steep, closed_loop_obs, input_bits=8, first_layer_weight_bits=8, activation_bits=8,
                          rounding="nearest", equalization=0.0)  # fmt: skip
     p99 = {
         name: float(np.percentile(np.abs(model.act(closed_loop_obs) - reference), 99))
