@@ -19,11 +19,13 @@ $(STAMP): pyproject.toml
 train: $(STAMP)
 	$(BIN)/rip-train
 
-# The shipped reference policy (INTERFACES.md): TD3 on the default config (plant=seed_rip), exported to
-# export/reference/ (ONNX, int8, C, manifest with parity and closed-loop checks), then evaluated by rip-eval.
-REFERENCE_RUN := outputs/reference
+# The shipped reference policy (INTERFACES.md): TD3 on the default config (plant=seed_rip) with seed 1,
+# trained into export/reference/training_run (its config, logs and actors are shipped, last.pt is not),
+# exported to export/reference/ (ONNX, int8, C, manifest with parity and closed-loop checks), then
+# evaluated by rip-eval. env.compile_dynamics only makes the env step faster.
+REFERENCE_RUN := export/reference/training_run
 reference: $(STAMP)
-	$(BIN)/rip-train hydra.run.dir=$(REFERENCE_RUN)
+	$(BIN)/rip-train seed=1 env.compile_dynamics=true hydra.run.dir=$(REFERENCE_RUN)
 	$(BIN)/rip-export checkpoint=$(REFERENCE_RUN) out=export/reference
 	$(BIN)/rip-eval policy=onnx path=export/reference/actor.onnx hydra.run.dir=export/reference/eval/onnx
 	$(BIN)/rip-eval policy=c path=export/reference/rip_policy_q8.c plots.animation=false \
