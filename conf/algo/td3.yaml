@@ -16,7 +16,7 @@ loss_function: l2          # squared Bellman error as in eq. 9 (TorchRL defaults
 hidden_sizes: [64, 64]     # seed Figs. 5-6: 64-64 ReLU actor and critics
 # Action smoothness (rip_torchrl/rl/smoothness.py, CAPS): penalties on the actor loss that bound the
 # policy's gain, so that it survives encoder quantization and int8 export (BENCHMARKS.md: without
-# them the seed-1 actor balances at ~3,500 V/rad and chatters on 2048-count encoders).
+# them the seed-1 actor balances at a median 740 V/rad and chatters on 2048-count encoders).
 smoothness_spatial_weight: 1.0
 smoothness_temporal_weight: 0.1
 # per feature [sin th, cos th, dth, sin phi, cos phi, dphi, u_prev]: ~3 counts of a 2048-count encoder,

@@ -1,7 +1,8 @@
 """Action-smoothness regularization of a deterministic actor (CAPS, Mysore et al., ICRA 2021).
 
-Without it TD3 learns a near bang-bang balance controller: the 350k-frame seed-1 actor changes its
-action by ~1 (24 V) for 0.007 rad of pendulum angle (about 3,500 V/rad). That swings up in the
+Without it TD3 learns a near bang-bang balance controller: the 350k-frame seed-1 actor's gain on the
+pendulum angle is 740 V/rad at the median of its closed-loop states and 3,500 V/rad at the 99th
+percentile (24 V for 0.007 rad); with the penalties, 50 and 410 V/rad. That swings up in the
 ideal simulator but chatters on 2048-count encoders (56 % success against 98 %) and cannot be
 quantized to int8 (99th-percentile action error 0.30). Two penalties on the actor loss limit the gain:
 
