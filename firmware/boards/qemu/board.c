@@ -34,11 +34,19 @@ void SysTick_Handler(void)
 
 uint32_t hal_time_us(void)
 {
-    uint32_t ms, ticks;
+    uint32_t before, ms, ticks;
     do {
-        ms = milliseconds;
+        before = milliseconds;
+        ms = before;
         ticks = SYST_CVR;
-    } while (ms != milliseconds);
+        if (SCB_ICSR & SCB_ICSR_PENDSTSET) {
+            /* The counter has wrapped but SysTick_Handler has not run yet (QEMU takes interrupts only
+             * between translation blocks): without this the clock steps back 1 ms, and a control step
+             * that straddles the wrap measures a negative, i.e. huge, time and latches DEADLINE. */
+            ms = before + 1u;
+            ticks = SYST_CVR;
+        }
+    } while (before != milliseconds);
     return ms * 1000u + (TICKS_PER_MS - 1u - ticks) / (TICKS_PER_MS / 1000u);
 }
 
