@@ -4,6 +4,7 @@ rip-hil (the fault demo and a short run writing rip-eval's files)."""
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -41,8 +42,9 @@ def test_flash_without_the_flasher_is_a_clear_error(qemu_image, monkeypatch):
 
 def test_flash_qemu_boots_and_monitor_talks_to_it(qemu_image):
     port = free_tcp_port()
+    # Its own process group, signalled as a whole below: what a terminal's Ctrl-C does (QEMU gets it too).
     process = subprocess.Popen([f"{BIN}/rip-flash", "--target", "qemu", "--port", str(port)],
-                               stdout=subprocess.PIPE, text=True)  # fmt: skip
+                               stdout=subprocess.PIPE, text=True, start_new_session=True)  # fmt: skip
     try:
         lines = []
         while not lines or not lines[-1].startswith("serving on"):
@@ -55,8 +57,12 @@ def test_flash_qemu_boots_and_monitor_talks_to_it(qemu_image):
         assert result.returncode == 0, result.stderr
         assert "# STATUS state=IDLE" in result.stdout and "accepted=1" in result.stdout
     finally:
-        process.send_signal(signal.SIGINT)
-        process.wait(timeout=30)
+        os.killpg(process.pid, signal.SIGINT)
+        try:
+            process.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            raise
 
 
 def test_monitor_streams_a_qemu_episode(qemu_image, tmp_path, capsys):
