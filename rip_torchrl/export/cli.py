@@ -33,7 +33,7 @@ from rip_torchrl.evaluation.files import atomic_path, write_json, write_text
 from rip_torchrl.evaluation.policies import ArrayPolicy, Policy, PolicyError
 from rip_torchrl.export import c_codegen
 from rip_torchrl.export.onnx_export import MIN_OPSET, export_float_onnx
-from rip_torchrl.export.quantize import QuantizationError, calibrate, qdq_onnx
+from rip_torchrl.export.quantize import HIDDEN_CODES, QuantizationError, calibrate, qdq_onnx
 from rip_torchrl.export.rollouts import closed_loop_observations, closed_loop_summary, matches_reference
 from rip_torchrl.export.runtime import INT8_MODEL_NAME, CActor, Int8Actor, OnnxActor
 from rip_torchrl.export.source import ActorSource, load_actor_source, sha256_of
@@ -82,8 +82,8 @@ class ExportSettings:
                 raise ValueError(f"{name} = {getattr(self, name)}: must be > 0")
         if not 0 <= self.success_rate_tolerance < 1:
             raise ValueError(f"success_rate_tolerance = {self.success_rate_tolerance}: must be in [0, 1)")
-        if self.activation_bits not in (8, 16):
-            raise ValueError(f"activation_bits = {self.activation_bits}: expected 8 or 16")
+        if self.activation_bits not in HIDDEN_CODES:
+            raise ValueError(f"activation_bits = {self.activation_bits}: expected one of {sorted(HIDDEN_CODES)}")
         if not self.equalizations or not all(isinstance(e, (int, float)) and 0 <= e <= 1 for e in self.equalizations):
             raise ValueError(f"equalizations = {list(self.equalizations)}: expected exponents in [0, 1]")
 

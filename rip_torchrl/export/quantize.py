@@ -50,15 +50,13 @@ from rip_torchrl.evaluation.files import write_text
 from rip_torchrl.export.source import DenseLayer
 
 FORMAT = "rip_torchrl.int8_mlp/3"
-INT8_MAX = 127
-WEIGHT_DTYPES = {8: np.int8, 16: np.int16}
+CODE_DTYPES = {8: np.int8, 16: np.int16}  # integer codes (weights, activations) by bit width
 ROUNDINGS = ("nearest", "gptq")
 QDQ_INT16_OPSET = 21  # QuantizeLinear/DequantizeLinear on int16
 GPTQ_DAMPING = 0.01  # of the mean diagonal of the Gram matrix: keeps its inverse well conditioned
 # Hidden (ReLU) activation codes by bit width: (zero point, largest code). int8: real 0 is the lowest
 # code; int16: symmetric as TFLite's 16x8 scheme, so ReLU outputs use the codes 0..32767.
 HIDDEN_CODES = {8: (-128, 127), 16: (0, 32767)}
-ACTIVATION_DTYPES = {8: np.int8, 16: np.int16}
 OUTPUT_FRACTION_BITS = 12  # Q3.12 pre-activation of the output layer
 OUTPUT_CODE_MAX = 32767
 TANH_STEP_BITS = 8  # table step 2^8 Q12 codes = 1/16
@@ -112,7 +110,7 @@ class QuantizedMLP:
     input_inv_scale: np.ndarray  # float32 [in]
     layers: tuple[QuantizedLayer, ...]
     tanh_table: np.ndarray  # int32 [TANH_TABLE_SIZE], Q15 values of tanh(k / 16)
-    activation_bits: int = 8  # hidden activation codes: 8 (int8) or 16 (int16, TFLite's 16x8 scheme)
+    activation_bits: int  # hidden activation codes: 8 (int8) or 16 (int16, TFLite's 16x8 scheme)
 
     @property
     def hidden_zero_point(self) -> int:
@@ -234,10 +232,10 @@ class QuantizedMLP:
 
 def _layer_from_mapping(entry: dict[str, Any]) -> QuantizedLayer:
     bits = int(entry["weight_bits"])
-    if bits not in WEIGHT_DTYPES:
-        raise ValueError(f"weight_bits = {bits}: expected one of {sorted(WEIGHT_DTYPES)}")
+    if bits not in CODE_DTYPES:
+        raise ValueError(f"weight_bits = {bits}: expected one of {sorted(CODE_DTYPES)}")
     return QuantizedLayer(
-        weight=np.asarray(entry["weight"], dtype=WEIGHT_DTYPES[bits]),
+        weight=np.asarray(entry["weight"], dtype=CODE_DTYPES[bits]),
         weight_scale=np.asarray(entry["weight_scale"], dtype=np.float64),
         bias=np.asarray(entry["bias"], dtype=np.int32),
         input_scale=float(entry["input_scale"]),
@@ -377,7 +375,7 @@ def quantize_mlp(
         raise QuantizationError("calibration observations hold NaN or inf")
     if rounding not in ROUNDINGS:
         raise QuantizationError(f"rounding = {rounding!r}: expected one of {', '.join(ROUNDINGS)}")
-    if first_layer_weight_bits not in WEIGHT_DTYPES:
+    if first_layer_weight_bits not in CODE_DTYPES:
         raise QuantizationError(f"first_layer_weight_bits = {first_layer_weight_bits}: expected 8 or 16")
     input_code_max = (1 << (input_bits - 1)) - 1
     # int32 accumulation of the first layer: |input code| * |weight code| * inputs must stay below 2^31.
@@ -415,7 +413,7 @@ def quantize_mlp(
         weight_scale = np.where(weight_range > 0, weight_range / code_max, 1.0)
         weight_codes = round_weights(
             weight, weight_scale, code_max, (codes - input_zero_point).astype(np.float64), rounding
-        ).astype(WEIGHT_DTYPES[bits])
+        ).astype(CODE_DTYPES[bits])
         accumulator_scale = input_scale * weight_scale
         bias_codes = np.round(layer.bias.astype(np.float64) / accumulator_scale)
         _check_int32(bias_codes, f"layer {index} bias")
@@ -543,7 +541,7 @@ def qdq_onnx(model: QuantizedMLP, opset: int, metadata: dict[str, str]) -> onnx.
         scale = constant(f"layer{index}_output_scale", np.asarray(layer.output_scale, dtype=np.float32))
         zero_point = constant(
             f"layer{index}_output_zero",
-            np.asarray(layer.output_zero_point, dtype=ACTIVATION_DTYPES[model.activation_bits]),
+            np.asarray(layer.output_zero_point, dtype=CODE_DTYPES[model.activation_bits]),
         )
         nodes.append(helper.make_node("QuantizeLinear", [f"layer{index}_relu", scale, zero_point], [f"layer{index}_q"]))
         current = f"layer{index + 1}_input"
