@@ -82,11 +82,11 @@ $(BUILD)/random_policy/rip_policy.h $(BUILD)/random_policy/rip_policy_f32.c $(BU
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_FLAGS) $(POLICY_OPTIMIZATION) -I$(POLICY_DIR) -c -o $@ $<
 
-$(QEMU_DIR)/firmware.elf: $(CORE) boards/qemu/board.c boards/qemu/vectors.c boards/common/startup.c $(QEMU_DIR)/rip_policy.o $(CONSTANTS) $(QEMU_DIR)/build.key $(wildcard core/*.h boards/common/*)
+$(QEMU_DIR)/firmware.elf: $(CORE) boards/qemu/board.c boards/qemu/clock.c boards/qemu/vectors.c boards/common/startup.c $(QEMU_DIR)/rip_policy.o $(CONSTANTS) $(QEMU_DIR)/build.key $(wildcard core/*.h boards/common/*)
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_FLAGS) $(INCLUDES) $(ARM_LINK) -Tboards/qemu/mps2_an386.ld -o $@ \
-		$(CORE) boards/qemu/board.c boards/qemu/vectors.c boards/common/startup.c $(QEMU_DIR)/rip_policy.o \
-		--specs=nano.specs --specs=nosys.specs -lm -Wl,-Map=$(@:.elf=.map)
+		$(CORE) boards/qemu/board.c boards/qemu/clock.c boards/qemu/vectors.c boards/common/startup.c \
+		$(QEMU_DIR)/rip_policy.o --specs=nano.specs --specs=nosys.specs -lm -Wl,-Map=$(@:.elf=.map)
 
 $(STM32_DIR)/firmware.elf: $(CORE) boards/stm32f4/board.c boards/common/startup.c $(STM32_DIR)/rip_policy.o $(CONSTANTS) $(STM32_DIR)/build.key $(wildcard core/*.h boards/common/* boards/stm32f4/*.h)
 	@mkdir -p $(@D)
@@ -96,6 +96,14 @@ $(STM32_DIR)/firmware.elf: $(CORE) boards/stm32f4/board.c boards/common/startup.
 
 $(STM32_DIR)/firmware.hex: $(STM32_DIR)/firmware.elf
 	arm-none-eabi-objcopy -O ihex $< $@
+
+# The QEMU board's clock against SysTick, on its own (no core, no policy).
+$(BUILD)/qemu-clock/test_qemu_clock.elf: $(CONSTANTS) tests/test_qemu_clock.c boards/qemu/clock.c boards/qemu/clock.h boards/qemu/vectors.c boards/common/startup.c tests/semihosting.c
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_FLAGS) -Icore -I$(GENERATED) -Iboards/qemu $(ARM_LINK) -Tboards/qemu/mps2_an386.ld \
+		-Wl,--defsym=STACK_SIZE=0x8000 -Wl,--defsym=HEAP_SIZE=0x20000 -o $@ \
+		tests/test_qemu_clock.c boards/qemu/clock.c boards/qemu/vectors.c boards/common/startup.c tests/semihosting.c \
+		--specs=rdimon.specs
 
 # Unit-test and harness images: the host board's memory HAL, printf and files through semihosting.
 $(QEMU_DIR)/%.elf: tests/%.c $(CORE) boards/host/board.c boards/qemu/vectors.c boards/common/startup.c $(QEMU_DIR)/rip_policy.o $(CONSTANTS) $(QEMU_DIR)/build.key $(wildcard core/*.h tests/*.h)
@@ -112,8 +120,9 @@ $(HOST_DIR)/%: tests/%.c $(CORE) boards/host/board.c $(POLICY_SOURCE) $(CONSTANT
 host-test: $(HOST_DIR)/test_core
 	$(HOST_DIR)/test_core
 
-qemu-test: $(QEMU_DIR)/test_core.elf
+qemu-test: $(QEMU_DIR)/test_core.elf $(BUILD)/qemu-clock/test_qemu_clock.elf
 	$(QEMU) $(QEMU_TEST_FLAGS) -kernel $<
+	$(QEMU) $(QEMU_TEST_FLAGS) -kernel $(BUILD)/qemu-clock/test_qemu_clock.elf
 
 # The instruction-counting TCG plugin (host shared object; QEMU's plugin API declared in the source).
 $(BUILD)/insn_count.so: tools/insn_count.c

@@ -19,7 +19,8 @@ HARNESS_TIMEOUT = 300  # s: a guard against a hung emulator, not a measurement
 @pytest.fixture(scope="session")
 def firmware_builds() -> dict[str, str]:
     """Build output (with the flash/RAM lines) per precision; images under firmware/build/<target>-<precision>."""
-    goals = ["qemu", "stm32f4", "harnesses", "plugin", "build/host-{p}/test_core", "build/qemu-{p}/test_core.elf"]
+    images = ["build/host-{p}/test_core", "build/qemu-{p}/test_core.elf", "build/qemu-clock/test_qemu_clock.elf"]
+    goals = ["qemu", "stm32f4", "harnesses", "plugin", *images]
     return {p: run_make([goal.format(p=p) for goal in goals], precision=p) for p in PRECISIONS}
 
 

@@ -1,7 +1,9 @@
 /* QEMU mps2-an386 (Cortex-M4F): the plant is on the host. Encoder counts arrive in SENSOR frames on
- * CMSDK UART0 and the action leaves in ACTION frames; SysTick gives the time base and a software watchdog. */
+ * CMSDK UART0 and the action leaves in ACTION frames; the FPGAIO counter is the clock (clock.c) and SysTick
+ * ticks a software watchdog. */
 #include <stdint.h>
 
+#include "clock.h"
 #include "cortex_m.h"
 #include "rip_app.h"
 #include "rip_hal.h"
@@ -11,8 +13,6 @@
 #define UART0_CTRL RIP_REG32(0x40004008u)  /* bit0 TX enable, bit1 RX enable */
 #define UART0_BAUDDIV RIP_REG32(0x40004010u)
 
-#define SYSCLK_HZ 25000000u /* the MPS2 FPGA clock SysTick counts */
-#define TICKS_PER_MS (SYSCLK_HZ / 1000u)
 /* The host process is the plant: half a second of silence means it is gone (guest time under -icount,
  * where the polling loop advances it at roughly a tenth of real time on this machine). */
 #define LINK_TIMEOUT_US 500000u
@@ -30,24 +30,6 @@ void SysTick_Handler(void)
         /* The main loop is stuck: latch the fault here; the FAULT frame follows if the loop recovers. */
         rip_controller_raise(&app.controller, RIP_FAULT_WATCHDOG);
     }
-}
-
-uint32_t hal_time_us(void)
-{
-    uint32_t before, ms, ticks;
-    do {
-        before = milliseconds;
-        ms = before;
-        ticks = SYST_CVR;
-        if (SCB_ICSR & SCB_ICSR_PENDSTSET) {
-            /* The counter has wrapped but SysTick_Handler has not run yet (QEMU takes interrupts only
-             * between translation blocks): without this the clock steps back 1 ms, and a control step
-             * that straddles the wrap measures a negative, i.e. huge, time and latches DEADLINE. */
-            ms = before + 1u;
-            ticks = SYST_CVR;
-        }
-    } while (before != milliseconds);
-    return ms * 1000u + (TICKS_PER_MS - 1u - ticks) / (TICKS_PER_MS / 1000u);
 }
 
 void hal_uart_write(const uint8_t *data, size_t length)
@@ -73,7 +55,8 @@ int main(void)
 {
     UART0_BAUDDIV = 16u; /* QEMU ignores the rate but needs a legal divider (>= 16) */
     UART0_CTRL = 3u;
-    SYST_RVR = TICKS_PER_MS - 1u;
+    qemu_clock_start();
+    SYST_RVR = QEMU_FPGA_CLOCK_HZ / 1000u - 1u;
     SYST_CVR = 0;
     SYST_CSR = 7u; /* processor clock, interrupt, enable */
     const rip_app_config config = {
