@@ -42,6 +42,7 @@ from rip_torchrl.rl.agents import (
     make_exploration_policy,
     make_loss,
 )
+from rip_torchrl.rl.n_step import NStepTransitions
 from rip_torchrl.rl.settings import Settings
 from rip_torchrl.rl.smoothness import make_smoothness_penalty
 from rip_torchrl.task.success import swing_up_success
@@ -55,6 +56,7 @@ TRANSITION_KEYS = (
     ("next", "done"),
     ("next", "terminated"),
 )
+N_STEP_KEYS = ("steps_to_next_obs",)  # with replay_buffer.n_steps > 1: the discount exponent of the target
 LAST_CHECKPOINT = "last.pt"
 BEST_CHECKPOINT = "best.pt"
 FINAL_ACTOR = "actor.pt"
@@ -214,10 +216,14 @@ def train(cfg: DictConfig) -> str:
     update = make_update(loss, actor_optimizer, critic_optimizer, critic_loss_keys(settings.algo),
                          settings.optim.grad_clip, settings.train.compile_update,
                          make_smoothness_penalty(settings.algo, actor.module))  # fmt: skip
+    to_transitions = NStepTransitions(settings.replay_buffer.n_steps, settings.algo.gamma)
+    stored_keys = TRANSITION_KEYS + (N_STEP_KEYS if settings.replay_buffer.n_steps > 1 else ())
     for batch in collector:
+        transitions = to_transitions(batch)
+        if transitions is not None:
+            buffer.extend(transitions.select(*stored_keys))
         batch = batch.reshape(-1)
         progress.frames += batch.numel()
-        buffer.extend(batch.select(*TRANSITION_KEYS))
         finished = batch["next", "done"].squeeze(-1)
         new_returns = batch["next", "episode_reward"][finished].flatten().tolist()
         progress.episodes += len(new_returns)

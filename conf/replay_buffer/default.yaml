@@ -1,2 +1,4 @@
 capacity: 1000000          # Table II buffer length
 batch_size: 128            # Table II mini-batch size
+n_steps: 1                 # n-step returns; the critics' target then discounts by gamma^n (TorchRL's
+                           # MultiStepTransform writes steps_to_next_obs, which TD0Estimator reads)

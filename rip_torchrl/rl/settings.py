@@ -28,6 +28,11 @@ class CollectorConfig:
 class ReplayBufferConfig:
     capacity: int
     batch_size: int
+    n_steps: int = 1  # n-step returns (1: the one-step TD target of eq. 9); old runs' configs lack the key
+
+    def __post_init__(self) -> None:
+        if self.n_steps < 1:
+            raise ValueError(f"n_steps = {self.n_steps}: expected an integer >= 1")
 
 
 @dataclass(frozen=True)
