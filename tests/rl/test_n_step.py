@@ -78,7 +78,8 @@ def test_windows_cross_collector_batches():
     in_one = NStepTransitions(3, GAMMA)(trajectory)
     to_transitions = NStepTransitions(3, GAMMA)
     in_two = torch.cat([to_transitions(trajectory[:, :8]), to_transitions(trajectory[:, 8:])])
-    for key in ["observation", ("next", "observation"), ("next", "reward"), ("next", "terminated"), "steps_to_next_obs"]:
+    keys = ["observation", ("next", "observation"), ("next", "reward"), ("next", "terminated"), "steps_to_next_obs"]
+    for key in keys:
         assert torch.equal(in_one[key], in_two[key]), key
 
 
@@ -114,5 +115,5 @@ def test_critic_target_discounts_by_gamma_to_the_window_length():
 
 
 def test_n_steps_below_one_is_refused_naming_the_key():
-    with pytest.raises(ConfigError, match="replay_buffer.*n_steps = 0"):
+    with pytest.raises(ConfigError, match=r"replay_buffer: n_steps = 0"):
         Settings.from_config(compose_config(["replay_buffer.n_steps=0"]))
