@@ -230,11 +230,15 @@ def train(cfg: DictConfig) -> str:
         returns_since_log.extend(new_returns)
         progress.recent_returns = (progress.recent_returns + new_returns)[-settings.train.window :]
 
-        if progress.frames >= settings.collector.init_random_frames:
-            for _ in range(round(batch.numel() * settings.collector.updates_per_frame)):
+        updates = round(batch.numel() * settings.collector.updates_per_frame)
+        if progress.frames >= settings.collector.init_random_frames and updates > 0:
+            # One draw for all of this batch's mini-batches: the buffer does not change between them, so
+            # this is the distribution of `updates` separate draws without their per-call overhead.
+            batch_size = settings.replay_buffer.batch_size
+            for sample in buffer.sample(updates * batch_size).reshape(updates, batch_size).unbind(0):
                 progress.updates += 1
                 update_actor = progress.updates % settings.algo.policy_delay == 0
-                losses = update(buffer.sample(), update_actor)
+                losses = update(sample, update_actor)
                 if update_actor:
                     target_updater.step()
 
