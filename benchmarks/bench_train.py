@@ -128,9 +128,11 @@ def sb3_steps_per_second(frames: int) -> float:
 
 
 def throughput(args: argparse.Namespace, scratch: Path) -> list[str]:
-    ours = [torchrl_steps_per_second(scratch / f"throughput-{i}", args.throughput_frames) for i in range(args.repeats)]
-    theirs = []
-    for _ in range(args.repeats):
+    # Alternating runs: this machine's speed drifts by up to 1.7x over minutes (shared host), so each
+    # rip-train run is paired with the SB3 run right after it and the ratio is taken per pair.
+    ours, theirs = [], []
+    for i in range(args.repeats):
+        ours.append(torchrl_steps_per_second(scratch / f"throughput-{i}", args.throughput_frames))
         result = subprocess.run([sys.executable, __file__, "sb3-once", "--throughput-frames",
                                  str(args.throughput_frames)], capture_output=True, text=True, check=True)  # fmt: skip
         theirs.append(float(result.stdout.strip().splitlines()[-1]))
@@ -144,8 +146,14 @@ def throughput(args: argparse.Namespace, scratch: Path) -> list[str]:
             ("Stable-Baselines3 TD3 on the gymnasium adapter", theirs),
         )
     ]
-    ratio = statistics.median(ours) / statistics.median(theirs)
-    rows.append(_row("rip-train / SB3 throughput (goal >= 2)", f"{ratio:.2f}x (medians)"))
+    ratios = [a / b for a, b in zip(ours, theirs, strict=True)]
+    rows.append(
+        _row(
+            "rip-train / SB3 throughput (goal >= 2)",
+            f"{statistics.median(ratios):.2f}x ({min(ratios):.2f}-{max(ratios):.2f}) over {len(ratios)} "
+            "back-to-back pairs",
+        )
+    )
     for row in rows:
         print(row, flush=True)
     return rows

@@ -337,7 +337,11 @@ def make_update(loss, actor_optimizer, critic_optimizer, critic_keys: tuple[str,
             actor_optimizer.step()
         return {key: value.detach() for key, value in logged.items()}
 
-    return torch.compile(update) if compile_update else update
+    if not compile_update:
+        return update
+    # The loss modules and optimizers keep their structure for the whole run (only tensor values change),
+    # so the guards on them are skipped: evaluating them was a fifth of the compiled step's time.
+    return torch.compile(update, options={"guard_filter_fn": torch.compiler.skip_guard_on_all_nn_modules_unsafe})
 
 
 @hydra.main(config_path=str(CONFIG_DIR), config_name="config", version_base="1.3")
