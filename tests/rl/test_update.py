@@ -12,8 +12,8 @@ from rip_torchrl.rl.smoothness import make_smoothness_penalty
 from rip_torchrl.train import TRANSITION_KEYS, make_training_env, make_update
 
 
-def _learner(settings: Settings, action_spec, compile_update: bool):
-    torch.manual_seed(0)
+def _learner(settings: Settings, action_spec, compile_update: bool, seed: int = 0):
+    torch.manual_seed(seed)
     actor, critic = make_actor(settings.algo, action_spec), make_critic(settings.algo)
     loss, _ = make_loss(settings.algo, actor, critic, action_spec)
     actor_optimizer = torch.optim.Adam(actor_parameters(loss), lr=settings.optim.actor_lr)
@@ -28,9 +28,7 @@ def _seeded(update, batch, step: int):
     return update(batch, step % 2 == 1)
 
 
-# TD3's target policy smoothing draws noise; inductor has its own RNG unless it falls back to eager's.
-@torch._inductor.config.patch(fallback_random=True)
-def test_compiled_update_matches_eager():
+def _setup():
     cfg = compose_config(["algo.smoothness_spatial_weight=1.0", "algo.smoothness_temporal_weight=0.1",
                           "algo.smoothness_observation_std=[0.01,0.01,0.3,0.01,0.01,0.3,0.0]"])  # fmt: skip
     settings = Settings.from_config(cfg)
@@ -39,14 +37,46 @@ def test_compiled_update_matches_eager():
         transitions = env.rollout(64, break_when_any_done=False).reshape(-1).select(*TRANSITION_KEYS)
     batches = [transitions[torch.randperm(transitions.numel(), generator=torch.Generator().manual_seed(i))[:128]]
                for i in range(6)]  # fmt: skip
-    learners = [_learner(settings, env.action_spec_unbatched, compile_update) for compile_update in (False, True)]
+    return settings, env.action_spec_unbatched, batches
+
+
+def _max_actor_difference(first, second) -> float:
+    pairs = zip(first.actor_network_params.values(True, True), second.actor_network_params.values(True, True),
+                strict=True)  # fmt: skip
+    return max((p - q).abs().max().item() for p, q in pairs)
+
+
+# TD3's target policy smoothing draws noise; inductor has its own RNG unless it falls back to eager's.
+@torch._inductor.config.patch(fallback_random=True)
+def test_compiled_update_matches_eager():
+    settings, action_spec, batches = _setup()
+    learners = [_learner(settings, action_spec, compile_update) for compile_update in (False, True)]
     for step, batch in enumerate(batches):
         eager, compiled = (_seeded(update, copy.deepcopy(batch), step) for _, update in learners)
         assert ("loss_smoothness" in eager) == (step % 2 == 1), "the penalty rides with the actor step"
         for key in eager:
             torch.testing.assert_close(compiled[key], eager[key], rtol=1e-4, atol=1e-5, msg=f"step {step}: {key}")
     (eager_loss, _), (compiled_loss, _) = learners
-    eager_params = eager_loss.actor_network_params.values(True, True)
-    compiled_params = compiled_loss.actor_network_params.values(True, True)
-    moved = max((p - q).abs().max().item() for p, q in zip(eager_params, compiled_params, strict=True))
+    moved = _max_actor_difference(eager_loss, compiled_loss)
     assert moved < 1e-5, f"actor parameters differ by {moved} after 6 steps"
+
+
+@torch._inductor.config.patch(fallback_random=True)
+def test_a_second_compiled_update_in_the_process_steps_its_own_networks():
+    """The compiled step skips the guards on nn modules; a second learner must still not reuse the first's."""
+    settings, action_spec, batches = _setup()
+    first_loss, first_update = _learner(settings, action_spec, compile_update=True, seed=0)
+    for step, batch in enumerate(batches[:2]):
+        _seeded(first_update, copy.deepcopy(batch), step)
+    first_before = copy.deepcopy(first_loss.actor_network_params)
+    (eager_loss, eager_update), (compiled_loss, compiled_update) = (
+        _learner(settings, action_spec, compile_update, seed=1) for compile_update in (False, True)
+    )
+    for step, batch in enumerate(batches):
+        eager, compiled = (_seeded(update, copy.deepcopy(batch), step) for update in (eager_update, compiled_update))
+        for key in eager:
+            torch.testing.assert_close(compiled[key], eager[key], rtol=1e-4, atol=1e-5, msg=f"step {step}: {key}")
+    assert _max_actor_difference(eager_loss, compiled_loss) < 1e-5
+    untouched = max((p - q).abs().max().item() for p, q in zip(first_before.values(True, True),
+                    first_loss.actor_network_params.values(True, True), strict=True))  # fmt: skip
+    assert untouched == 0.0, "the second learner's steps moved the first learner's actor"
