@@ -56,7 +56,6 @@ TRANSITION_KEYS = (
     ("next", "done"),
     ("next", "terminated"),
 )
-N_STEP_KEYS = ("steps_to_next_obs",)  # with replay_buffer.n_steps > 1: the discount exponent of the target
 LAST_CHECKPOINT = "last.pt"
 BEST_CHECKPOINT = "best.pt"
 FINAL_ACTOR = "actor.pt"
@@ -217,7 +216,7 @@ def train(cfg: DictConfig) -> str:
                          settings.optim.grad_clip, settings.train.compile_update,
                          make_smoothness_penalty(settings.algo, actor.module))  # fmt: skip
     to_transitions = NStepTransitions(settings.replay_buffer.n_steps, settings.algo.gamma)
-    stored_keys = TRANSITION_KEYS + (N_STEP_KEYS if settings.replay_buffer.n_steps > 1 else ())
+    stored_keys = TRANSITION_KEYS + to_transitions.added_keys
     for batch in collector:
         transitions = to_transitions(batch)
         if transitions is not None:

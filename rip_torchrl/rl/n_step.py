@@ -25,8 +25,12 @@ class NStepTransitions:
     """
 
     def __init__(self, n_steps: int, gamma: float) -> None:
-        self.n_steps = n_steps
         self.transform = MultiStepTransform(n_steps, gamma) if n_steps > 1 else None
+
+    @property
+    def added_keys(self) -> tuple[str, ...]:
+        """Entries the transitions carry beyond a one-step transition: the target's discount exponent."""
+        return () if self.transform is None else ("steps_to_next_obs",)
 
     def __call__(self, batch: TensorDictBase) -> TensorDictBase | None:
         """The transitions that are complete after `batch`, shape `[num_envs * T']` (None before the first)."""

@@ -32,10 +32,10 @@ def hil_and_simulation(hil_config, policy_dir, precision: str, episodes: int, st
         session = HilSession(firmware.link, firmware.ready, plant_env, seed=SEED)
         initial = seeded_resets(hil_config, episodes, SEED)
         assert torch.equal(initial, simulated.states[:, 0]), "HIL must start from rip-eval's resets"
-        episodes = [session.run_episode(state, steps=steps) for state in initial]
-    faults = [[f"{report.faults:#04x}@{report.step}" for report in episode.faults] for episode in episodes]
+        runs = [session.run_episode(state, steps=steps) for state in initial]
+    faults = [[f"{report.faults:#04x}@{report.step}" for report in run.faults] for run in runs]
     print(f"firmware fault reports per episode: {faults}")
-    return trajectories(episodes, plant_env.period, steps), simulated
+    return trajectories(runs, plant_env.period, steps), simulated
 
 
 def test_hil_trajectory_is_the_simulated_one(hil_config):

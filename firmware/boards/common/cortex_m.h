@@ -9,8 +9,6 @@
 #define SYST_CSR RIP_REG32(0xE000E010u) /* SysTick control: ENABLE bit0, TICKINT bit1, CLKSOURCE bit2 */
 #define SYST_RVR RIP_REG32(0xE000E014u)
 #define SYST_CVR RIP_REG32(0xE000E018u)
-#define SCB_ICSR RIP_REG32(0xE000ED04u) /* interrupt control and state */
-#define SCB_ICSR_PENDSTSET (1u << 26) /* the SysTick exception is pending */
 #define SCB_CPACR RIP_REG32(0xE000ED88u) /* CP10/CP11 access: the FPU */
 #define SCB_AIRCR RIP_REG32(0xE000ED0Cu)
 #define NVIC_ISER(n) RIP_REG32(0xE000E100u + 4u * (n))
