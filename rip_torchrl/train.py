@@ -10,6 +10,7 @@ the window mean that the seed's stopping rule reads.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import signal
 import sys
@@ -39,12 +40,14 @@ from rip_torchrl.rl.agents import (
     critic_parameters,
     make_actor,
     make_critic,
+    make_critic_loss,
     make_exploration_policy,
     make_loss,
 )
 from rip_torchrl.rl.n_step import NStepTransitions
 from rip_torchrl.rl.settings import Settings
 from rip_torchrl.rl.smoothness import make_smoothness_penalty
+from rip_torchrl.task.reset import ResetDistribution
 from rip_torchrl.task.success import swing_up_success
 
 # What the losses read; everything else the env emits stays out of the buffer.
@@ -78,15 +81,37 @@ class Progress:
         return sum(returns) / len(returns) if len(returns) == window else -math.inf
 
 
-def make_training_env(cfg: DictConfig, num_envs: int, seed: int) -> TransformedEnv:
+def make_training_env(cfg: DictConfig, num_envs: int, seed: int, upright_start_fraction: float = 0.0) -> TransformedEnv:
     """The training env with `episode_reward` (a running episode return) for the stopping rule.
 
-    `is_init` marks each episode's first step, where OU exploration noise restarts.
+    `is_init` marks each episode's first step, where OU exploration noise restarts. A fraction
+    `upright_start_fraction` of its episodes starts near upright (the evaluation never does).
     """
     env = make_env(cfg, batch_size=(num_envs,), seed=seed)
+    env.base_env.reset_distribution = dataclasses.replace(
+        env.base_env.reset_distribution, upright_fraction=upright_start_fraction
+    )
     env.append_transform(RewardSum())
     env.append_transform(InitTracker())
     return env
+
+
+class UprightEpisodes:
+    """Per collector env, whether its current episode is one of the upright curriculum's."""
+
+    def __init__(self, reset: ResetDistribution, num_envs: int) -> None:
+        self.reset = reset
+        self.upright = torch.zeros(num_envs, dtype=torch.bool)
+
+    def started_upright(self, batch: TensorDictBase) -> Tensor:
+        """[num_envs, T] bool: the step's episode started near upright (`is_init` marks the starts)."""
+        is_init, state = batch["is_init"].squeeze(-1), batch["state"]
+        marks = torch.empty_like(is_init)
+        for step in range(is_init.shape[1]):
+            fresh = self.reset.is_upright_start(state[:, step])
+            self.upright = torch.where(is_init[:, step], fresh, self.upright)
+            marks[:, step] = self.upright
+        return marks
 
 
 def make_replay_buffer(settings: Settings) -> TensorDictReplayBuffer:
@@ -142,7 +167,8 @@ def train(cfg: DictConfig) -> str:
     # spin against each other on a loaded 2-core machine (40x slower updates).
     torch.set_num_threads(settings.train.threads)
     torch.manual_seed(cfg.seed)
-    env = make_training_env(cfg, settings.collector.num_envs, seed=cfg.seed)
+    upright_fraction = settings.collector.upright_start_fraction
+    env = make_training_env(cfg, settings.collector.num_envs, cfg.seed, upright_start_fraction=upright_fraction)
     action_spec = env.action_spec_unbatched
     actor = make_actor(settings.algo, action_spec)
     critic = make_critic(settings.algo)
@@ -214,18 +240,22 @@ def train(cfg: DictConfig) -> str:
     reason = ""
     update = make_update(loss, actor_optimizer, critic_optimizer, critic_loss_keys(settings.algo),
                          settings.optim.grad_clip, settings.train.compile_update,
-                         make_smoothness_penalty(settings.algo, actor.module))  # fmt: skip
+                         make_smoothness_penalty(settings.algo, actor.module),
+                         critic_loss=make_critic_loss(settings.algo, loss))  # fmt: skip
     to_transitions = NStepTransitions(settings.replay_buffer.n_steps, settings.algo.gamma)
     stored_keys = TRANSITION_KEYS + to_transitions.added_keys
+    upright_episodes = UprightEpisodes(env.base_env.reset_distribution, settings.collector.num_envs)
     for batch in collector:
         transitions = to_transitions(batch)
         if transitions is not None:
             buffer.extend(transitions.select(*stored_keys))
+        finished = batch["next", "done"].squeeze(-1)
+        progress.episodes += int(finished.sum())
+        # The stopping rule's window counts only episodes from the seed's reset, not the upright curriculum's.
+        from_seed_reset = (finished & ~upright_episodes.started_upright(batch)).reshape(-1)
         batch = batch.reshape(-1)
         progress.frames += batch.numel()
-        finished = batch["next", "done"].squeeze(-1)
-        new_returns = batch["next", "episode_reward"][finished].flatten().tolist()
-        progress.episodes += len(new_returns)
+        new_returns = batch["next", "episode_reward"][from_seed_reset].flatten().tolist()
         returns_since_log.extend(new_returns)
         progress.recent_returns = (progress.recent_returns + new_returns)[-settings.train.window :]
 
@@ -237,7 +267,7 @@ def train(cfg: DictConfig) -> str:
             for sample in buffer.sample(updates * batch_size).reshape(updates, batch_size).unbind(0):
                 progress.updates += 1
                 update_actor = progress.updates % settings.algo.policy_delay == 0
-                losses = update(sample, update_actor)
+                losses.update(update(sample, update_actor))
                 if update_actor:
                     target_updater.step()
 
@@ -301,11 +331,13 @@ def train(cfg: DictConfig) -> str:
 
 def make_update(loss, actor_optimizer, critic_optimizer, critic_keys: tuple[str, ...], grad_clip: float,
                 compile_update: bool, actor_penalty: Callable[[TensorDictBase], Tensor] | None = None,
+                critic_loss: Callable[[TensorDictBase], dict[str, Tensor]] | None = None,
                 ) -> Callable[[TensorDictBase, bool], dict[str, Tensor]]:  # fmt: skip
     """`update(sample, update_actor)`: one critic step, and with `update_actor` one actor step too.
 
-    `actor_penalty(sample)` (the smoothness terms) is added to the actor's loss and logged as
-    `loss_smoothness`.
+    `loss(sample)` gives every term; `critic_loss(sample)` (`make_critic_loss`), if given, only the
+    `critic_keys` terms, which is all a step without the actor needs. `actor_penalty(sample)` (the
+    smoothness terms) is added to the actor's loss and logged as `loss_smoothness`.
 
     TorchRL's losses detach the critic inside the actor loss and the actor
     inside the critic target, so one backward pass gives each network its own
@@ -318,14 +350,16 @@ def make_update(loss, actor_optimizer, critic_optimizer, critic_keys: tuple[str,
     actor_params = [p for group in actor_optimizer.param_groups for p in group["params"]]
 
     def update(sample: TensorDictBase, update_actor: bool) -> dict[str, Tensor]:
-        loss_values = loss(sample)
-        total = sum(loss_values[key] for key in critic_keys)
-        logged = {key: loss_values[key] for key in ("loss_actor", *critic_keys)}
-        if update_actor:
-            total = total + loss_values["loss_actor"]
-            if actor_penalty is not None:
-                logged["loss_smoothness"] = actor_penalty(sample)
-                total = total + logged["loss_smoothness"]
+        if update_actor or critic_loss is None:
+            loss_values = loss(sample)
+            logged = {key: loss_values[key] for key in critic_keys}
+            if update_actor:
+                logged["loss_actor"] = loss_values["loss_actor"]
+        else:
+            logged = critic_loss(sample)
+        if update_actor and actor_penalty is not None:
+            logged["loss_smoothness"] = actor_penalty(sample)
+        total = sum(logged.values())
         critic_optimizer.zero_grad(set_to_none=True)
         actor_optimizer.zero_grad(set_to_none=True)
         total.backward()

@@ -8,11 +8,13 @@ SAC a tanh-Gaussian one with the same trunk.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
+from tensordict import TensorDictBase
 from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
-from torch import nn
+from torch import Tensor, nn
 from torchrl.data import TensorSpec
 from torchrl.modules import (
     MLP,
@@ -158,6 +160,20 @@ def make_loss(algo: AlgoConfig, actor: TensorDictModule, critic: ValueOperator, 
 def critic_loss_keys(algo: AlgoConfig) -> tuple[str, ...]:
     """Loss entries minimized by the critic optimizer (SAC's temperature included)."""
     return {"td3": ("loss_qvalue",), "ddpg": ("loss_value",), "sac": ("loss_qvalue", "loss_alpha")}[algo.name]
+
+
+def make_critic_loss(algo: AlgoConfig, loss: LossModule) -> Callable[[TensorDictBase], dict[str, Tensor]]:
+    """The critics' loss terms (`critic_loss_keys(algo)`) alone, for the steps between delayed actor updates.
+
+    TD3's full loss also runs the actor and both critics on the sampled observations for the
+    actor's term; on the critic-only steps that work would be thrown away.
+    """
+    if algo.name == "td3":
+        return lambda sample: {"loss_qvalue": loss.value_loss(sample)[0]}
+    if algo.name == "ddpg":
+        return lambda sample: {"loss_value": loss.loss_value(sample)[0]}
+    keys = critic_loss_keys(algo)  # SAC's temperature loss needs the actor's log-probabilities
+    return lambda sample: {key: value for key, value in loss(sample).items() if key in keys}
 
 
 def critic_parameters(algo: AlgoConfig, loss: LossModule) -> list[torch.nn.Parameter]:

@@ -2,11 +2,20 @@
 
 import copy
 
+import pytest
 import torch
 import torch._inductor.config
 
 from rip_torchrl.config import compose_config
-from rip_torchrl.rl.agents import actor_parameters, critic_parameters, make_actor, make_critic, make_loss
+from rip_torchrl.rl.agents import (
+    actor_parameters,
+    critic_loss_keys,
+    critic_parameters,
+    make_actor,
+    make_critic,
+    make_critic_loss,
+    make_loss,
+)
 from rip_torchrl.rl.settings import Settings
 from rip_torchrl.rl.smoothness import make_smoothness_penalty
 from rip_torchrl.train import TRANSITION_KEYS, make_training_env, make_update
@@ -19,7 +28,8 @@ def _learner(settings: Settings, action_spec, compile_update: bool, seed: int = 
     actor_optimizer = torch.optim.Adam(actor_parameters(loss), lr=settings.optim.actor_lr)
     critic_optimizer = torch.optim.Adam(critic_parameters(settings.algo, loss), lr=settings.optim.critic_lr)
     update = make_update(loss, actor_optimizer, critic_optimizer, ("loss_qvalue",), settings.optim.grad_clip,
-                         compile_update, make_smoothness_penalty(settings.algo, actor.module))  # fmt: skip
+                         compile_update, make_smoothness_penalty(settings.algo, actor.module),
+                         critic_loss=make_critic_loss(settings.algo, loss))  # fmt: skip
     return loss, update
 
 
@@ -28,9 +38,9 @@ def _seeded(update, batch, step: int):
     return update(batch, step % 2 == 1)
 
 
-def _setup():
+def _setup(*overrides: str):
     cfg = compose_config(["algo.smoothness_spatial_weight=1.0", "algo.smoothness_temporal_weight=0.1",
-                          "algo.smoothness_observation_std=[0.01,0.01,0.3,0.01,0.01,0.3,0.0]"])  # fmt: skip
+                          "algo.smoothness_observation_std=[0.01,0.01,0.3,0.01,0.01,0.3,0.0]", *overrides])  # fmt: skip
     settings = Settings.from_config(cfg)
     env = make_training_env(cfg, num_envs=4, seed=0)
     with torch.no_grad():
@@ -80,3 +90,20 @@ def test_a_second_compiled_update_in_the_process_steps_its_own_networks():
     untouched = max((p - q).abs().max().item() for p, q in zip(first_before.values(True, True),
                     first_loss.actor_network_params.values(True, True), strict=True))  # fmt: skip
     assert untouched == 0.0, "the second learner's steps moved the first learner's actor"
+
+
+@pytest.mark.parametrize("algo", ["td3", "ddpg", "sac"])
+def test_the_critic_only_loss_is_the_full_losss_critic_terms(algo):
+    """Between delayed actor updates only the critics' terms are computed; they must be the full loss's."""
+    settings, action_spec, batches = _setup(f"algo={algo}")
+    actor, critic = make_actor(settings.algo, action_spec), make_critic(settings.algo)
+    loss, _ = make_loss(settings.algo, actor, critic, action_spec)
+    critic_loss = make_critic_loss(settings.algo, loss)
+    for step, batch in enumerate(batches[:3]):
+        torch.manual_seed(step)
+        full = loss(copy.deepcopy(batch))
+        torch.manual_seed(step)
+        alone = critic_loss(copy.deepcopy(batch))
+        assert set(alone) == set(critic_loss_keys(settings.algo))
+        for key, value in alone.items():
+            torch.testing.assert_close(value, full[key], rtol=0, atol=0, msg=f"{algo} step {step}: {key}")

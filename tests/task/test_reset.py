@@ -1,0 +1,77 @@
+"""The initial-state distribution: the seed's reset, and the optional upright-start curriculum."""
+
+import math
+
+import pytest
+import torch
+
+from rip_torchrl.config import compose_config
+from rip_torchrl.task.reset import ResetDistribution
+from rip_torchrl.train import UprightEpisodes, make_training_env
+
+
+def _sample(reset: ResetDistribution, count: int = 20_000) -> torch.Tensor:
+    return reset.sample(torch.Size([count]), torch.Generator().manual_seed(0), torch.float64)
+
+
+def _distance_from_upright(pendulum_angle: torch.Tensor) -> torch.Tensor:
+    return torch.remainder(pendulum_angle + math.pi, 2 * math.pi).sub(math.pi).abs()
+
+
+def test_seed_reset_hangs_within_45_degrees_at_rest():
+    states = _sample(ResetDistribution())
+    assert states[:, 0].abs().max() <= math.pi / 4
+    assert (_distance_from_upright(states[:, 1]) >= 3 * math.pi / 4).all()
+    assert (states[:, 2:] == 0).all(), "zero velocities and zero current"
+
+
+def test_upright_fraction_starts_that_share_of_episodes_near_upright():
+    states = _sample(ResetDistribution(upright_fraction=0.3, upright_pendulum_angle=(-0.3, 0.3)))
+    near_upright = _distance_from_upright(states[:, 1]) <= 0.3
+    hanging = _distance_from_upright(states[:, 1]) >= 3 * math.pi / 4
+    assert (near_upright | hanging).all(), "every start is either the seed's or the curriculum's"
+    share = near_upright.double().mean().item()
+    print(f"upright share {share:.3f} of 20000 (asked 0.3)")
+    assert share == pytest.approx(0.3, abs=0.015)
+    assert states[:, 0].abs().max() <= math.pi / 4, "the arm keeps the seed's range"
+
+
+def test_no_curriculum_keeps_the_seeds_random_stream():
+    """Runs started before the curriculum existed must draw the same initial states."""
+    assert torch.equal(_sample(ResetDistribution()), _sample(ResetDistribution(upright_fraction=0.0)))
+
+
+@pytest.mark.parametrize("fraction", [-0.1, 1.5])
+def test_a_fraction_outside_0_1_is_refused(fraction):
+    with pytest.raises(ValueError, match="upright_fraction"):
+        ResetDistribution(upright_fraction=fraction)
+
+
+def test_the_training_env_takes_the_curriculum_only_when_asked():
+    cfg = compose_config(["collector.upright_start_fraction=0.5"])
+    env = make_training_env(cfg, num_envs=64, seed=0, upright_start_fraction=0.5)
+    pendulum_angle = env.reset()["state"][:, 1]
+    assert (_distance_from_upright(pendulum_angle) <= 0.3).any()
+    assert (_distance_from_upright(pendulum_angle) >= 3 * math.pi / 4).any()
+    plain = make_training_env(cfg, num_envs=64, seed=0)
+    assert (_distance_from_upright(plain.reset()["state"][:, 1]) >= 3 * math.pi / 4).all()
+
+
+def test_curriculum_episodes_are_told_apart_across_collector_batches():
+    """The stopping rule's window reads only episodes from the seed's reset (train.UprightEpisodes)."""
+    cfg = compose_config(["env.episode_time=0.05"])  # 10-step episodes: the pendulum stays near where it started
+    env = make_training_env(cfg, num_envs=8, seed=0, upright_start_fraction=0.5)
+    with torch.no_grad():
+        rollout = env.rollout(48, break_when_any_done=False)
+    tracker = UprightEpisodes(env.base_env.reset_distribution, num_envs=8)
+    marks = torch.cat([tracker.started_upright(chunk) for chunk in rollout.split(8, dim=1)], dim=1)
+    done = rollout["next", "done"].squeeze(-1)
+    near_upright_at_the_end = _distance_from_upright(rollout["next", "state"][..., 1]) < math.pi / 2
+    assert done.sum() == 8 * 4
+    assert torch.equal(marks[done], near_upright_at_the_end[done])
+    assert 0 < int(marks[done].sum()) < int(done.sum()), "both kinds of episode occur"
+
+
+def test_curriculum_range_overlapping_the_seeds_is_refused():
+    with pytest.raises(ValueError, match="overlaps"):
+        ResetDistribution(upright_fraction=0.5, upright_pendulum_angle=(-0.3, 2.5))
