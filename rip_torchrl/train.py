@@ -343,11 +343,14 @@ def make_update(loss, actor_optimizer, critic_optimizer, critic_keys: tuple[str,
     inside the critic target, so one backward pass gives each network its own
     gradient; stepping before the second backward would invalidate the graph.
     With `compile_update` the whole step (losses, backward, clipping, Adam)
-    is one torch.compile graph per value of `update_actor`: the networks are
-    tiny, so Python and tensordict overhead, not arithmetic, set the speed.
+    goes through torch.compile: the networks are tiny, so Python and
+    tensordict overhead, not arithmetic, set the speed. Dynamo still splits
+    it at `backward()` and around each `Optimizer.step`, and every piece
+    costs a guarded cache lookup.
     """
     critic_params = [p for group in critic_optimizer.param_groups for p in group["params"]]
     actor_params = [p for group in actor_optimizer.param_groups for p in group["params"]]
+    all_params = critic_params + actor_params
 
     def update(sample: TensorDictBase, update_actor: bool) -> dict[str, Tensor]:
         if update_actor or critic_loss is None:
@@ -360,8 +363,8 @@ def make_update(loss, actor_optimizer, critic_optimizer, critic_keys: tuple[str,
         if update_actor and actor_penalty is not None:
             logged["loss_smoothness"] = actor_penalty(sample)
         total = sum(logged.values())
-        critic_optimizer.zero_grad(set_to_none=True)
-        actor_optimizer.zero_grad(set_to_none=True)
+        for parameter in all_params:  # Optimizer.zero_grad is not traced: it would split the graph twice more
+            parameter.grad = None
         total.backward()
         torch.nn.utils.clip_grad_norm_(critic_params, grad_clip)
         critic_optimizer.step()
