@@ -81,18 +81,21 @@ class Progress:
         return sum(returns) / len(returns) if len(returns) == window else -math.inf
 
 
-def make_training_env(cfg: DictConfig, num_envs: int, seed: int, upright_start_fraction: float = 0.0) -> TransformedEnv:
+def make_training_env(cfg: DictConfig, num_envs: int, seed: int) -> TransformedEnv:
     """The training env with `episode_reward` (a running episode return) for the stopping rule.
 
-    `is_init` marks each episode's first step, where OU exploration noise restarts. A fraction
-    `upright_start_fraction` of its episodes starts near upright (the evaluation never does).
+    `is_init` marks each episode's first step, where OU exploration noise restarts.
     """
     env = make_env(cfg, batch_size=(num_envs,), seed=seed)
-    env.base_env.reset_distribution = dataclasses.replace(
-        env.base_env.reset_distribution, upright_fraction=upright_start_fraction
-    )
     env.append_transform(RewardSum())
     env.append_transform(InitTracker())
+    return env
+
+
+def make_eval_env(cfg: DictConfig, num_episodes: int) -> TransformedEnv:
+    """The evaluation env: one row per episode, always from the seed's reset (no upright curriculum)."""
+    env = make_env(cfg, batch_size=(num_episodes,))
+    env.base_env.reset_distribution = dataclasses.replace(env.base_env.reset_distribution, upright_fraction=0.0)
     return env
 
 
@@ -167,8 +170,7 @@ def train(cfg: DictConfig) -> str:
     # spin against each other on a loaded 2-core machine (40x slower updates).
     torch.set_num_threads(settings.train.threads)
     torch.manual_seed(cfg.seed)
-    upright_fraction = settings.collector.upright_start_fraction
-    env = make_training_env(cfg, settings.collector.num_envs, cfg.seed, upright_start_fraction=upright_fraction)
+    env = make_training_env(cfg, settings.collector.num_envs, seed=cfg.seed)
     action_spec = env.action_spec_unbatched
     actor = make_actor(settings.algo, action_spec)
     critic = make_critic(settings.algo)
@@ -226,7 +228,7 @@ def train(cfg: DictConfig) -> str:
         init_random_frames=max(0, settings.collector.init_random_frames - progress.frames),
     )
     logger = make_logger(settings, run_dir)
-    eval_env = make_env(cfg, batch_size=(settings.train.eval_episodes,))
+    eval_env = make_eval_env(cfg, settings.train.eval_episodes)
     bar = tqdm(
         total=settings.train.max_frames, initial=progress.frames, unit="frames", file=sys.stdout, mininterval=2.0
     )

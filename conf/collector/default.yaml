@@ -2,4 +2,3 @@ num_envs: 8                # envs stepped as one batch (vectorized collection)
 frames_per_batch: 64       # env steps per collector batch (all envs together)
 init_random_frames: 5000   # uniformly random actions before the policy acts
 updates_per_frame: 1.0     # Table II "learning frequency 1": one gradient step per env step
-upright_start_fraction: 0.0  # training episodes that start near upright (phi within +-0.3 rad); 0: the seed's reset

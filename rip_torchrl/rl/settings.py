@@ -16,15 +16,12 @@ class CollectorConfig:
     frames_per_batch: int
     init_random_frames: int
     updates_per_frame: float
-    upright_start_fraction: float = 0.0  # training episodes that start near upright; old runs' configs lack the key
 
     def __post_init__(self) -> None:
         if self.num_envs < 1 or self.frames_per_batch % self.num_envs:
             raise ValueError(
                 f"frames_per_batch = {self.frames_per_batch} must be a positive multiple of num_envs = {self.num_envs}"
             )
-        if not 0.0 <= self.upright_start_fraction <= 1.0:
-            raise ValueError(f"upright_start_fraction = {self.upright_start_fraction}: must be in [0, 1]")
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@ import torch
 
 from rip_torchrl.config import compose_config
 from rip_torchrl.task.reset import ResetDistribution
-from rip_torchrl.train import UprightEpisodes, make_training_env
+from rip_torchrl.train import UprightEpisodes, make_eval_env, make_training_env
 
 
 def _sample(reset: ResetDistribution, count: int = 20_000) -> torch.Tensor:
@@ -47,20 +47,19 @@ def test_a_fraction_outside_0_1_is_refused(fraction):
         ResetDistribution(upright_fraction=fraction)
 
 
-def test_the_training_env_takes_the_curriculum_only_when_asked():
-    cfg = compose_config(["collector.upright_start_fraction=0.5"])
-    env = make_training_env(cfg, num_envs=64, seed=0, upright_start_fraction=0.5)
-    pendulum_angle = env.reset()["state"][:, 1]
-    assert (_distance_from_upright(pendulum_angle) <= 0.3).any()
-    assert (_distance_from_upright(pendulum_angle) >= 3 * math.pi / 4).any()
-    plain = make_training_env(cfg, num_envs=64, seed=0)
-    assert (_distance_from_upright(plain.reset()["state"][:, 1]) >= 3 * math.pi / 4).all()
+def test_training_takes_the_curriculum_and_its_evaluation_does_not():
+    cfg = compose_config(["env.reset.upright_fraction=0.5"])
+    training = _distance_from_upright(make_training_env(cfg, num_envs=64, seed=0).reset()["state"][:, 1])
+    assert (training <= 0.3).any() and (training >= 3 * math.pi / 4).any()
+    evaluation = _distance_from_upright(make_eval_env(cfg, num_episodes=64).reset()["state"][:, 1])
+    assert (evaluation >= 3 * math.pi / 4).all(), "evaluation episodes start from the seed's reset"
 
 
 def test_curriculum_episodes_are_told_apart_across_collector_batches():
     """The stopping rule's window reads only episodes from the seed's reset (train.UprightEpisodes)."""
-    cfg = compose_config(["env.episode_time=0.05"])  # 10-step episodes: the pendulum stays near where it started
-    env = make_training_env(cfg, num_envs=8, seed=0, upright_start_fraction=0.5)
+    # 10-step episodes: the pendulum stays near where it started
+    cfg = compose_config(["env.episode_time=0.05", "env.reset.upright_fraction=0.5"])
+    env = make_training_env(cfg, num_envs=8, seed=0)
     with torch.no_grad():
         rollout = env.rollout(48, break_when_any_done=False)
     tracker = UprightEpisodes(env.base_env.reset_distribution, num_envs=8)
