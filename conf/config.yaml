@@ -13,14 +13,6 @@ defaults:
   - _self_
 
 seed: 0
-
-env:
-  reset:
-    # Curriculum (ours; the seed resets every episode hanging): half the training episodes start within
-    # +-0.3 rad of upright, so the catch and the balance are learned before the first swing-up needs
-    # them; the first evaluation success comes 2-4x sooner (BENCHMARKS.md). Evaluation (rip-train's and
-    # rip-eval's) always starts from the seed's reset; set 0.0 to train on the seed's reset alone.
-    upright_fraction: 0.5
 resume: null               # a run directory to continue from its last checkpoint
 
 train:                     # Table II: max 1000 episodes, window 10, stop at a window mean return

@@ -10,7 +10,6 @@ the window mean that the seed's stopping rule reads.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import signal
 import sys
@@ -31,7 +30,7 @@ from torchrl.envs import ExplorationType, InitTracker, RewardSum, TransformedEnv
 from torchrl.record.loggers import CSVLogger, Logger, TensorboardLogger
 from tqdm import tqdm
 
-from rip_torchrl.config import CONFIG_DIR
+from rip_torchrl.config import CONFIG_DIR, build_dataclass
 from rip_torchrl.envs.factory import make_env
 from rip_torchrl.rl import checkpoint
 from rip_torchrl.rl.agents import (
@@ -45,9 +44,9 @@ from rip_torchrl.rl.agents import (
     make_loss,
 )
 from rip_torchrl.rl.n_step import NStepTransitions
-from rip_torchrl.rl.settings import Settings
+from rip_torchrl.rl.settings import CollectorConfig, Settings
 from rip_torchrl.rl.smoothness import make_smoothness_penalty
-from rip_torchrl.task.reset import ResetDistribution
+from rip_torchrl.task.reset import UprightCurriculum
 from rip_torchrl.task.success import swing_up_success
 
 # What the losses read; everything else the env emits stays out of the buffer.
@@ -84,25 +83,23 @@ class Progress:
 def make_training_env(cfg: DictConfig, num_envs: int, seed: int) -> TransformedEnv:
     """The training env with `episode_reward` (a running episode return) for the stopping rule.
 
-    `is_init` marks each episode's first step, where OU exploration noise restarts.
+    Its resets follow `collector.upright_start_fraction` (the upright curriculum); `is_init`
+    marks each episode's first step, where OU exploration noise restarts.
     """
     env = make_env(cfg, batch_size=(num_envs,), seed=seed)
+    collector = build_dataclass(CollectorConfig, cfg.collector, "collector")
+    env.base_env.reset_distribution = UprightCurriculum(
+        env.base_env.reset_distribution, collector.upright_start_fraction, collector.upright_start_pendulum_angle
+    )
     env.append_transform(RewardSum())
     env.append_transform(InitTracker())
-    return env
-
-
-def make_eval_env(cfg: DictConfig, num_episodes: int) -> TransformedEnv:
-    """The evaluation env: one row per episode, always from the seed's reset (no upright curriculum)."""
-    env = make_env(cfg, batch_size=(num_episodes,))
-    env.base_env.reset_distribution = dataclasses.replace(env.base_env.reset_distribution, upright_fraction=0.0)
     return env
 
 
 class UprightEpisodes:
     """Per collector env, whether its current episode is one of the upright curriculum's."""
 
-    def __init__(self, reset: ResetDistribution, num_envs: int) -> None:
+    def __init__(self, reset: UprightCurriculum, num_envs: int) -> None:
         self.reset = reset
         self.upright = torch.zeros(num_envs, dtype=torch.bool)
 
@@ -228,7 +225,7 @@ def train(cfg: DictConfig) -> str:
         init_random_frames=max(0, settings.collector.init_random_frames - progress.frames),
     )
     logger = make_logger(settings, run_dir)
-    eval_env = make_eval_env(cfg, settings.train.eval_episodes)
+    eval_env = make_env(cfg, batch_size=(settings.train.eval_episodes,))
     bar = tqdm(
         total=settings.train.max_frames, initial=progress.frames, unit="frames", file=sys.stdout, mininterval=2.0
     )

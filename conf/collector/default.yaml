@@ -2,3 +2,10 @@ num_envs: 8                # envs stepped as one batch (vectorized collection)
 frames_per_batch: 64       # env steps per collector batch (all envs together)
 init_random_frames: 5000   # uniformly random actions before the policy acts
 updates_per_frame: 1.0     # Table II "learning frequency 1": one gradient step per env step
+# Curriculum (ours; the seed resets every episode hanging): this share of the training episodes starts
+# with the pendulum in upright_start_pendulum_angle (rad, zero velocities), so the catch and the balance
+# are learned before the first swing-up needs them; the first evaluation success came 2-4x sooner
+# (BENCHMARKS.md). The evaluation (rip-train's and rip-eval's) and the stopping window use only the
+# seed's reset. 0.0 trains on the seed's reset alone.
+upright_start_fraction: 0.5
+upright_start_pendulum_angle: [-0.3, 0.3]

@@ -11,10 +11,6 @@ reset:                     # seed's localResetFcn: uniform ranges (rad, rad/s)
   pendulum_angle: [2.3561944902, 3.9269908170]
   arm_velocity: [0.0, 0.0]
   pendulum_velocity: [0.0, 0.0]
-  # Training curriculum (ours, not the seed's): this share of episodes starts with the pendulum
-  # in upright_pendulum_angle instead. rip-train's evaluation always uses the seed's reset.
-  upright_fraction: 0.0
-  upright_pendulum_angle: [-0.3, 0.3]
 sensors:
   counts_per_revolution: 0 # 0 = ideal angles
   angle_noise_std: 0.0     # rad

@@ -16,6 +16,9 @@ class CollectorConfig:
     frames_per_batch: int
     init_random_frames: int
     updates_per_frame: float
+    # The upright curriculum (rip_torchrl/task/reset.py: UprightCurriculum); old runs' configs lack the keys.
+    upright_start_fraction: float = 0.0
+    upright_start_pendulum_angle: tuple[float, float] = (-0.3, 0.3)
 
     def __post_init__(self) -> None:
         if self.num_envs < 1 or self.frames_per_batch % self.num_envs:

@@ -21,34 +21,12 @@ class ResetDistribution:
     pendulum_angle: tuple[float, float] = (math.pi - math.pi / 4, math.pi + math.pi / 4)
     arm_velocity: tuple[float, float] = (0.0, 0.0)
     pendulum_velocity: tuple[float, float] = (0.0, 0.0)
-    # A training curriculum, off by default: this fraction of episodes starts with the pendulum
-    # near upright instead (phi ~ U(upright_pendulum_angle)), so the catch and the balance are
-    # practised before the first swing-up reaches them.
-    upright_fraction: float = 0.0
-    upright_pendulum_angle: tuple[float, float] = (-0.3, 0.3)
 
     def __post_init__(self) -> None:
-        for name in ("arm_angle", "pendulum_angle", "arm_velocity", "pendulum_velocity", "upright_pendulum_angle"):
+        for name in ("arm_angle", "pendulum_angle", "arm_velocity", "pendulum_velocity"):
             low, high = getattr(self, name)
             if not (math.isfinite(low) and math.isfinite(high)) or low > high:
                 raise ValueError(f"reset.{name} = ({low}, {high}): need finite low <= high")
-        if not 0.0 <= self.upright_fraction <= 1.0:
-            raise ValueError(f"reset.upright_fraction = {self.upright_fraction}: must be in [0, 1]")
-        upright_low, upright_high = self.upright_pendulum_angle
-        seed_low, seed_high = self.pendulum_angle
-        if self.upright_fraction > 0 and upright_low <= seed_high and seed_low <= upright_high:
-            raise ValueError(
-                f"reset.upright_pendulum_angle = {self.upright_pendulum_angle} overlaps reset.pendulum_angle = "
-                f"{self.pendulum_angle}: curriculum starts must be told apart from the seed's"
-            )
-
-    def is_upright_start(self, initial_state: Tensor) -> Tensor:
-        """Which initial states [..., 5] the curriculum drew (rather than the seed's reset), as a bool [...]."""
-        if self.upright_fraction == 0:
-            return torch.zeros(initial_state.shape[:-1], dtype=torch.bool)
-        low, high = self.upright_pendulum_angle
-        pendulum_angle = initial_state[..., 1]
-        return (pendulum_angle >= low) & (pendulum_angle <= high)
 
     def sample(self, shape: torch.Size, generator: torch.Generator, dtype: torch.dtype) -> Tensor:
         """Initial states [*shape, 5]: [theta, phi, dtheta, dphi, current]."""
@@ -57,12 +35,50 @@ class ResetDistribution:
         span = torch.tensor([r[1] - r[0] for r in ranges], dtype=torch.float64)
         uniform = torch.rand((*shape, 4), generator=generator, dtype=torch.float64)
         mechanical = low + span * uniform
-        if self.upright_fraction > 0:
-            # Drawn only when the curriculum is on, so the seed's reset keeps its random stream.
-            draws = torch.rand((*shape, 2), generator=generator, dtype=torch.float64)
-            upright_low, upright_high = self.upright_pendulum_angle
-            upright_angle = upright_low + (upright_high - upright_low) * draws[..., 1]
-            upright = draws[..., 0] < self.upright_fraction
-            mechanical[..., 1] = torch.where(upright, upright_angle, mechanical[..., 1])
         current = torch.zeros((*shape, 1), dtype=torch.float64)
         return torch.cat((mechanical, current), dim=-1).to(dtype)
+
+
+@dataclass(frozen=True)
+class UprightCurriculum:
+    """A training reset: `fraction` of the episodes start near upright, the others from `base`.
+
+    Ours, not the seed's: with only hanging starts, the catch and the balance are first met
+    when a swing-up reaches them; starts at phi ~ U(pendulum_angle), zero velocities, let the
+    critic learn them from the start.
+    """
+
+    base: ResetDistribution
+    fraction: float
+    pendulum_angle: tuple[float, float] = (-0.3, 0.3)
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.fraction <= 1.0:
+            raise ValueError(f"upright_start_fraction = {self.fraction}: must be in [0, 1]")
+        low, high = self.pendulum_angle
+        base_low, base_high = self.base.pendulum_angle
+        if not (math.isfinite(low) and math.isfinite(high)) or low > high:
+            raise ValueError(f"upright_start_pendulum_angle = ({low}, {high}): need finite low <= high")
+        if self.fraction > 0 and low <= base_high and base_low <= high:
+            raise ValueError(
+                f"upright_start_pendulum_angle = ({low}, {high}) overlaps reset.pendulum_angle = "
+                f"({base_low}, {base_high}): the curriculum's starts must be told apart from the seed's"
+            )
+
+    def sample(self, shape: torch.Size, generator: torch.Generator, dtype: torch.dtype) -> Tensor:
+        """Initial states [*shape, 5], as `ResetDistribution.sample`."""
+        states = self.base.sample(shape, generator, dtype)
+        if self.fraction == 0:
+            return states  # no extra draws: the seed's reset keeps its random stream
+        draws = torch.rand((*shape, 2), generator=generator, dtype=torch.float64)
+        low, high = self.pendulum_angle
+        upright_angle = (low + (high - low) * draws[..., 1]).to(dtype)
+        states[..., 1] = torch.where(draws[..., 0] < self.fraction, upright_angle, states[..., 1])
+        return states
+
+    def is_upright_start(self, initial_state: Tensor) -> Tensor:
+        """Which initial states [..., 5] the curriculum drew, as a bool [...]."""
+        if self.fraction == 0:
+            return torch.zeros(initial_state.shape[:-1], dtype=torch.bool)
+        low, high = self.pendulum_angle
+        return (initial_state[..., 1] >= low) & (initial_state[..., 1] <= high)

@@ -1,4 +1,4 @@
-"""The initial-state distribution: the seed's reset, and the optional upright-start curriculum."""
+"""The initial-state distribution: the seed's reset, and rip-train's upright curriculum on top of it."""
 
 import math
 
@@ -6,11 +6,12 @@ import pytest
 import torch
 
 from rip_torchrl.config import compose_config
-from rip_torchrl.task.reset import ResetDistribution
-from rip_torchrl.train import UprightEpisodes, make_eval_env, make_training_env
+from rip_torchrl.envs.factory import make_env
+from rip_torchrl.task.reset import ResetDistribution, UprightCurriculum
+from rip_torchrl.train import UprightEpisodes, make_training_env
 
 
-def _sample(reset: ResetDistribution, count: int = 20_000) -> torch.Tensor:
+def _sample(reset, count: int = 20_000) -> torch.Tensor:
     return reset.sample(torch.Size([count]), torch.Generator().manual_seed(0), torch.float64)
 
 
@@ -25,40 +26,46 @@ def test_seed_reset_hangs_within_45_degrees_at_rest():
     assert (states[:, 2:] == 0).all(), "zero velocities and zero current"
 
 
-def test_upright_fraction_starts_that_share_of_episodes_near_upright():
-    states = _sample(ResetDistribution(upright_fraction=0.3, upright_pendulum_angle=(-0.3, 0.3)))
+def test_curriculum_starts_its_share_of_episodes_near_upright():
+    curriculum = UprightCurriculum(ResetDistribution(), fraction=0.3, pendulum_angle=(-0.3, 0.3))
+    states = _sample(curriculum)
     near_upright = _distance_from_upright(states[:, 1]) <= 0.3
     hanging = _distance_from_upright(states[:, 1]) >= 3 * math.pi / 4
     assert (near_upright | hanging).all(), "every start is either the seed's or the curriculum's"
     share = near_upright.double().mean().item()
     print(f"upright share {share:.3f} of 20000 (asked 0.3)")
     assert share == pytest.approx(0.3, abs=0.015)
+    assert torch.equal(curriculum.is_upright_start(states), near_upright)
     assert states[:, 0].abs().max() <= math.pi / 4, "the arm keeps the seed's range"
+    assert (states[:, 2:] == 0).all()
 
 
 def test_no_curriculum_keeps_the_seeds_random_stream():
     """Runs started before the curriculum existed must draw the same initial states."""
-    assert torch.equal(_sample(ResetDistribution()), _sample(ResetDistribution(upright_fraction=0.0)))
+    assert torch.equal(_sample(ResetDistribution()), _sample(UprightCurriculum(ResetDistribution(), fraction=0.0)))
 
 
-@pytest.mark.parametrize("fraction", [-0.1, 1.5])
-def test_a_fraction_outside_0_1_is_refused(fraction):
-    with pytest.raises(ValueError, match="upright_fraction"):
-        ResetDistribution(upright_fraction=fraction)
+@pytest.mark.parametrize(
+    ("fraction", "pendulum_angle", "message"),
+    [(-0.1, (-0.3, 0.3), "must be in"), (1.5, (-0.3, 0.3), "must be in"), (0.5, (-0.3, 2.5), "overlaps")],
+)
+def test_bad_curriculum_is_refused(fraction, pendulum_angle, message):
+    with pytest.raises(ValueError, match=message):
+        UprightCurriculum(ResetDistribution(), fraction=fraction, pendulum_angle=pendulum_angle)
 
 
-def test_training_takes_the_curriculum_and_its_evaluation_does_not():
-    cfg = compose_config(["env.reset.upright_fraction=0.5"])
+def test_training_takes_the_curriculum_and_evaluation_does_not():
+    cfg = compose_config(["collector.upright_start_fraction=0.5"])
     training = _distance_from_upright(make_training_env(cfg, num_envs=64, seed=0).reset()["state"][:, 1])
     assert (training <= 0.3).any() and (training >= 3 * math.pi / 4).any()
-    evaluation = _distance_from_upright(make_eval_env(cfg, num_episodes=64).reset()["state"][:, 1])
-    assert (evaluation >= 3 * math.pi / 4).all(), "evaluation episodes start from the seed's reset"
+    evaluation = _distance_from_upright(make_env(cfg, batch_size=(64,), seed=0).reset()["state"][:, 1])
+    assert (evaluation >= 3 * math.pi / 4).all(), "make_env (evaluation, rip-eval) starts from the seed's reset"
 
 
 def test_curriculum_episodes_are_told_apart_across_collector_batches():
     """The stopping rule's window reads only episodes from the seed's reset (train.UprightEpisodes)."""
     # 10-step episodes: the pendulum stays near where it started
-    cfg = compose_config(["env.episode_time=0.05", "env.reset.upright_fraction=0.5"])
+    cfg = compose_config(["env.episode_time=0.05", "collector.upright_start_fraction=0.5"])
     env = make_training_env(cfg, num_envs=8, seed=0)
     with torch.no_grad():
         rollout = env.rollout(48, break_when_any_done=False)
@@ -71,6 +78,6 @@ def test_curriculum_episodes_are_told_apart_across_collector_batches():
     assert 0 < int(marks[done].sum()) < int(done.sum()), "both kinds of episode occur"
 
 
-def test_curriculum_range_overlapping_the_seeds_is_refused():
-    with pytest.raises(ValueError, match="overlaps"):
-        ResetDistribution(upright_fraction=0.5, upright_pendulum_angle=(-0.3, 2.5))
+def test_a_curriculum_key_of_the_wrong_type_names_the_key():
+    with pytest.raises(Exception, match="upright_start_fraction"):
+        make_training_env(compose_config(["collector.upright_start_fraction=lots"]), num_envs=2, seed=0)
