@@ -4,8 +4,9 @@ One training step, top to bottom: the collector steps `collector.num_envs`
 envs with the exploration policy and hands over a batch; the batch goes into
 the replay buffer; for each collected frame one mini-batch is sampled and the
 critics take a gradient step; every `algo.policy_delay` steps the actor takes
-one and the target networks follow by a soft update. Finished episodes feed
-the window mean that the seed's stopping rule reads.
+one and the target networks follow by a soft update. Finished episodes that
+started from the seed's reset (not from the upright curriculum) feed the window
+mean that the seed's stopping rule reads.
 """
 
 from __future__ import annotations
