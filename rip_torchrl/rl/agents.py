@@ -153,6 +153,9 @@ def make_loss(algo: AlgoConfig, actor: TensorDictModule, critic: ValueOperator, 
         loss = DDPGLoss(actor, critic, loss_function=algo.loss_function, delay_actor=True, delay_value=True)
     else:
         loss = SACLoss(actor, critic, num_qvalue_nets=2, loss_function=algo.loss_function, action_spec=action_spec)
+        # SACLoss makes its target entropy a buffer on first use; made inside the compiled update, the
+        # buffer never reaches the module and the next state_dict() (a checkpoint) raises.
+        loss.target_entropy  # noqa: B018
     loss.make_value_estimator(ValueEstimators.TD0, gamma=algo.gamma)
     return loss, SoftUpdate(loss, tau=algo.tau)
 

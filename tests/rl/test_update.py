@@ -27,8 +27,8 @@ def _learner(settings: Settings, action_spec, compile_update: bool, seed: int = 
     loss, _ = make_loss(settings.algo, actor, critic, action_spec)
     actor_optimizer = torch.optim.Adam(actor_parameters(loss), lr=settings.optim.actor_lr)
     critic_optimizer = torch.optim.Adam(critic_parameters(settings.algo, loss), lr=settings.optim.critic_lr)
-    update = make_update(loss, actor_optimizer, critic_optimizer, ("loss_qvalue",), settings.optim.grad_clip,
-                         compile_update, make_smoothness_penalty(settings.algo, actor.module),
+    update = make_update(loss, actor_optimizer, critic_optimizer, critic_loss_keys(settings.algo),
+                         settings.optim.grad_clip, compile_update, make_smoothness_penalty(settings.algo, actor.module),
                          critic_loss=make_critic_loss(settings.algo, loss))  # fmt: skip
     return loss, update
 
@@ -107,3 +107,14 @@ def test_the_critic_only_loss_is_the_full_losss_critic_terms(algo):
         assert set(alone) == set(critic_loss_keys(settings.algo))
         for key, value in alone.items():
             torch.testing.assert_close(value, full[key], rtol=0, atol=0, msg=f"{algo} step {step}: {key}")
+
+
+def test_a_compiled_sac_update_leaves_a_loss_that_checkpoints():
+    """SACLoss creates its target-entropy buffer lazily; created inside the compiled step it was lost."""
+    settings, action_spec, batches = _setup("algo=sac", "algo.smoothness_spatial_weight=0.0",
+                                            "algo.smoothness_temporal_weight=0.0")  # fmt: skip
+    loss, update = _learner(settings, action_spec, compile_update=True)
+    for step, batch in enumerate(batches[:2]):
+        update(copy.deepcopy(batch), True)  # SAC steps the actor every time (policy_delay 1)
+        state = loss.state_dict()
+        assert "_target_entropy" in state, f"step {step}: the target entropy is missing from the checkpoint"
