@@ -330,12 +330,12 @@ def train(cfg: DictConfig) -> str:
 
 
 def make_update(loss, actor_optimizer, critic_optimizer, critic_keys: tuple[str, ...], grad_clip: float,
-                compile_update: bool, actor_penalty: Callable[[TensorDictBase], Tensor] | None = None,
-                critic_loss: Callable[[TensorDictBase], dict[str, Tensor]] | None = None,
+                compile_update: bool, actor_penalty: Callable[[TensorDictBase], Tensor] | None = None, *,
+                critic_loss: Callable[[TensorDictBase], dict[str, Tensor]],
                 ) -> Callable[[TensorDictBase, bool], dict[str, Tensor]]:  # fmt: skip
     """`update(sample, update_actor)`: one critic step, and with `update_actor` one actor step too.
 
-    `loss(sample)` gives every term; `critic_loss(sample)` (`make_critic_loss`), if given, only the
+    `loss(sample)` gives every term; `critic_loss(sample)` (`make_critic_loss`) only the
     `critic_keys` terms, which is all a step without the actor needs. `actor_penalty(sample)` (the
     smoothness terms) is added to the actor's loss and logged as `loss_smoothness`.
 
@@ -353,11 +353,9 @@ def make_update(loss, actor_optimizer, critic_optimizer, critic_keys: tuple[str,
     all_params = critic_params + actor_params
 
     def update(sample: TensorDictBase, update_actor: bool) -> dict[str, Tensor]:
-        if update_actor or critic_loss is None:
+        if update_actor:
             loss_values = loss(sample)
-            logged = {key: loss_values[key] for key in critic_keys}
-            if update_actor:
-                logged["loss_actor"] = loss_values["loss_actor"]
+            logged = {key: loss_values[key] for key in (*critic_keys, "loss_actor")}
         else:
             logged = critic_loss(sample)
         if update_actor and actor_penalty is not None:
