@@ -24,9 +24,10 @@ from torchrl.modules import (
     TanhNormal,
     ValueOperator,
 )
-from torchrl.objectives import DDPGLoss, LossModule, SACLoss, SoftUpdate, TD3Loss, ValueEstimators
+from torchrl.objectives import DDPGLoss, LossModule, SACLoss, TD3Loss, ValueEstimators
 
 from rip_torchrl.envs.transforms import OBSERVATION_DIM
+from rip_torchrl.rl.soft_update import FusedSoftUpdate
 
 ALGORITHMS = ("td3", "ddpg", "sac")
 EXPLORATION_NOISES = ("gaussian", "ou")
@@ -137,7 +138,10 @@ def make_exploration_policy(algo: AlgoConfig, actor: TensorDictModule, action_sp
 
 
 def make_loss(algo: AlgoConfig, actor: TensorDictModule, critic: ValueOperator, action_spec: TensorSpec):
-    """(loss module, soft target updater). The loss keys are `loss_actor` and `loss_critic_keys(algo)`."""
+    """(loss module, soft target updater: TorchRL's `SoftUpdate`, fused into one foreach lerp).
+
+    The loss keys are `loss_actor` and `loss_critic_keys(algo)`.
+    """
     loss: LossModule
     if algo.name == "td3":
         loss = TD3Loss(
@@ -157,7 +161,7 @@ def make_loss(algo: AlgoConfig, actor: TensorDictModule, critic: ValueOperator, 
         # buffer never reaches the module and the next state_dict() (a checkpoint) raises.
         loss.target_entropy  # noqa: B018
     loss.make_value_estimator(ValueEstimators.TD0, gamma=algo.gamma)
-    return loss, SoftUpdate(loss, tau=algo.tau)
+    return loss, FusedSoftUpdate(loss, tau=algo.tau)
 
 
 def critic_loss_keys(algo: AlgoConfig) -> tuple[str, ...]:
