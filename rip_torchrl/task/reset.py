@@ -9,6 +9,12 @@ import torch
 from torch import Tensor
 
 
+def _check_range(key: str, bounds: tuple[float, float]) -> None:
+    low, high = bounds
+    if not (math.isfinite(low) and math.isfinite(high)) or low > high:
+        raise ValueError(f"{key} = ({low}, {high}): need finite low <= high")
+
+
 @dataclass(frozen=True)
 class ResetDistribution:
     """Uniform ranges (low, high) for each initial state component; current starts at 0 A.
@@ -24,9 +30,7 @@ class ResetDistribution:
 
     def __post_init__(self) -> None:
         for name in ("arm_angle", "pendulum_angle", "arm_velocity", "pendulum_velocity"):
-            low, high = getattr(self, name)
-            if not (math.isfinite(low) and math.isfinite(high)) or low > high:
-                raise ValueError(f"reset.{name} = ({low}, {high}): need finite low <= high")
+            _check_range(f"reset.{name}", getattr(self, name))
 
     def sample(self, shape: torch.Size, generator: torch.Generator, dtype: torch.dtype) -> Tensor:
         """Initial states [*shape, 5]: [theta, phi, dtheta, dphi, current]."""
@@ -55,10 +59,9 @@ class UprightCurriculum:
     def __post_init__(self) -> None:
         if not 0.0 <= self.fraction <= 1.0:
             raise ValueError(f"upright_start_fraction = {self.fraction}: must be in [0, 1]")
+        _check_range("upright_start_pendulum_angle", self.pendulum_angle)
         low, high = self.pendulum_angle
         base_low, base_high = self.base.pendulum_angle
-        if not (math.isfinite(low) and math.isfinite(high)) or low > high:
-            raise ValueError(f"upright_start_pendulum_angle = ({low}, {high}): need finite low <= high")
         if self.fraction > 0 and low <= base_high and base_low <= high:
             raise ValueError(
                 f"upright_start_pendulum_angle = ({low}, {high}) overlaps reset.pendulum_angle = "
