@@ -14,6 +14,10 @@ exploration_sigma: 0.3     # std of the exploration noise on the normalized acti
 exploration_correlation_steps: 30  # ou only: noise correlation time in env steps (0.15 s at 200 Hz)
 loss_function: l2          # squared Bellman error as in eq. 9 (TorchRL defaults to smooth_l1)
 hidden_sizes: [64, 64]     # seed Figs. 5-6: 64-64 ReLU actor and critics
+# Ours: a LayerNorm after each hidden layer of the critics (the actor, which is exported, stays the
+# seed's). With it the first 100 % evaluation came at 60k/120k/110k frames on seeds 0/1/2; without it
+# 1 of 5 seeds reached 100 % within 150k (BENCHMARKS.md). false gives the seed's critics.
+critic_layer_norm: true
 # Action smoothness (rip_torchrl/rl/smoothness.py, CAPS): penalties on the actor loss that bound the
 # policy's gain, so that it survives encoder quantization and int8 export (BENCHMARKS.md: without
 # them the seed-1 actor balances at a median 740 V/rad and chatters on 2048-count encoders).

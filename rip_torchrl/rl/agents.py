@@ -1,8 +1,9 @@
 """Networks and losses of the seed paper (Section III.B): `make_actor`, `make_critic`, `make_loss`.
 
 Actor: observation (7) -> 64 ReLU -> 64 ReLU -> 1 -> tanh. Critics: [observation,
-action] (8) -> 64 ReLU -> 64 ReLU -> 1. TD3 and DDPG use the deterministic actor;
-SAC a tanh-Gaussian one with the same trunk.
+action] (8) -> 64 ReLU -> 64 ReLU -> 1, with `algo.critic_layer_norm` a LayerNorm
+after each hidden Linear. TD3 and DDPG use the deterministic actor; SAC a
+tanh-Gaussian one with the same trunk.
 """
 
 from __future__ import annotations
@@ -53,6 +54,9 @@ class AlgoConfig:
     smoothness_spatial_weight: float = 0.0
     smoothness_temporal_weight: float = 0.0
     smoothness_observation_std: tuple[float, ...] = (0.0,) * OBSERVATION_DIM  # spatial perturbation per feature
+    # LayerNorm after each hidden layer of the critics (not the actor, which is exported as the seed's
+    # network); off by default for the same reason as the smoothness weights.
+    critic_layer_norm: bool = False
 
     def __post_init__(self) -> None:
         if self.name not in ALGORITHMS:
@@ -76,10 +80,15 @@ class AlgoConfig:
             )
 
 
-def _trunk(in_features: int, out_features: int, hidden_sizes: tuple[int, ...]) -> MLP:
+def _trunk(in_features: int, out_features: int, hidden_sizes: tuple[int, ...], layer_norm: bool = False) -> MLP:
     # torchrl's MLP defaults to Tanh activations; the seed's networks use ReLU.
+    norm = {"norm_class": nn.LayerNorm, "norm_kwargs": [{"normalized_shape": size} for size in hidden_sizes]}
     return MLP(
-        in_features=in_features, out_features=out_features, num_cells=list(hidden_sizes), activation_class=nn.ReLU
+        in_features=in_features,
+        out_features=out_features,
+        num_cells=list(hidden_sizes),
+        activation_class=nn.ReLU,
+        **(norm if layer_norm else {}),
     )
 
 
@@ -107,8 +116,15 @@ def make_actor(algo: AlgoConfig, action_spec: TensorSpec) -> TensorDictModule:
 
 
 def make_critic(algo: AlgoConfig) -> ValueOperator:
-    """Q(observation, action) -> `state_action_value`."""
-    return ValueOperator(_trunk(OBSERVATION_DIM + 1, 1, algo.hidden_sizes), in_keys=["observation", "action"])
+    """Q(observation, action) -> `state_action_value`.
+
+    LayerNorm (`algo.critic_layer_norm`) keeps the critics' features at unit scale while the
+    bootstrapped targets move; without it the deterministic evaluation swung between 1 % and
+    96 % from one 5k-frame evaluation to the next and reached 100 % on 1 of 5 seeds within
+    150k frames (BENCHMARKS.md).
+    """
+    trunk = _trunk(OBSERVATION_DIM + 1, 1, algo.hidden_sizes, layer_norm=algo.critic_layer_norm)
+    return ValueOperator(trunk, in_keys=["observation", "action"])
 
 
 def make_exploration_policy(algo: AlgoConfig, actor: TensorDictModule, action_spec: TensorSpec) -> TensorDictModule:
