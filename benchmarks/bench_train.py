@@ -28,6 +28,8 @@ from rip_torchrl.config import compose_config
 
 # rip-train's random warm-up frames; SB3's learning_starts is set to the same number.
 RANDOM_FRAMES = compose_config().collector.init_random_frames
+# Issue 3's goal: first 100 % success within these, on every seed.
+GOAL_FRAMES, GOAL_MINUTES = 100_000, 10.0
 
 
 def _row(what: str, result: str) -> str:
@@ -81,6 +83,8 @@ def learn(args: argparse.Namespace, scratch: Path) -> list[str]:
                     f"; frames {statistics.median(frames):,.0f} ({min(frames):,}-{max(frames):,}), "
                     f"minutes {statistics.median(minutes):.1f} ({min(minutes):.1f}-{max(minutes):.1f})"
                 )
+            in_goal = sum(f <= GOAL_FRAMES and m <= GOAL_MINUTES for f, m in reached)
+            summary += f"; within {GOAL_FRAMES:,} frames and {GOAL_MINUTES:.0f} min: {in_goal} of {len(seeds)}"
             row = _row(f"{algo}, seeds {' '.join(map(str, seeds))}", f"{summary}, N={len(seeds)}")
             print(row, flush=True)
             rows.append(row)
