@@ -15,11 +15,10 @@ import argparse
 
 import torch
 
+from rip_torchrl.config import compose_config
 from rip_torchrl.control.lqr import discretize_zoh
 from rip_torchrl.plant.dynamics import linearize_upright
 from rip_torchrl.plant.params import load_plant
-
-PERIOD = 0.005  # Ts (s)
 
 
 def closed_loop(ad: torch.Tensor, bd: torch.Tensor, gain: torch.Tensor, max_voltage: float) -> torch.Tensor:
@@ -44,7 +43,8 @@ def main() -> None:
     parser.add_argument("plant", nargs="?", default="seed_rip")
     args = parser.parse_args()
     plant = load_plant(args.plant)
-    ad, bd = discretize_zoh(*linearize_upright(plant, quasi_static=False), PERIOD)
+    period = compose_config().env.period  # Ts (s) of the training env (conf/env/default.yaml)
+    ad, bd = discretize_zoh(*linearize_upright(plant, quasi_static=False), period)
     volts = plant.motor.max_voltage
     generator = torch.Generator().manual_seed(0)
     mean = torch.zeros(5, dtype=torch.float64)

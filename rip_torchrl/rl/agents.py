@@ -82,13 +82,17 @@ class AlgoConfig:
 
 def _trunk(in_features: int, out_features: int, hidden_sizes: tuple[int, ...], layer_norm: bool = False) -> MLP:
     # torchrl's MLP defaults to Tanh activations; the seed's networks use ReLU.
-    norm = {"norm_class": nn.LayerNorm, "norm_kwargs": [{"normalized_shape": size} for size in hidden_sizes]}
+    norm = (
+        {"norm_class": nn.LayerNorm, "norm_kwargs": [{"normalized_shape": size} for size in hidden_sizes]}
+        if layer_norm
+        else {}
+    )
     return MLP(
         in_features=in_features,
         out_features=out_features,
         num_cells=list(hidden_sizes),
         activation_class=nn.ReLU,
-        **(norm if layer_norm else {}),
+        **norm,
     )
 
 

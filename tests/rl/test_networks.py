@@ -3,11 +3,11 @@
 import torch
 from omegaconf import OmegaConf
 from torch import nn
+from torchrl.data import Bounded
 
 from rip_torchrl.config import compose_config
 from rip_torchrl.rl.agents import make_actor, make_critic
 from rip_torchrl.rl.settings import Settings
-from rip_torchrl.train import make_training_env
 
 
 def _layers(module: nn.Module) -> list[str]:
@@ -20,7 +20,7 @@ def _settings(*overrides: str) -> Settings:
 
 def test_the_actor_is_the_seeds_64_64_relu_tanh_network():
     algo = _settings().algo
-    actor = make_actor(algo, make_training_env(compose_config(), num_envs=1, seed=0).action_spec_unbatched)
+    actor = make_actor(algo, Bounded(-1.0, 1.0, (1,)))
     assert _layers(actor) == ["Linear", "ReLU", "Linear", "ReLU", "Linear", "Tanh"]
     assert [layer.in_features for layer in actor.modules() if isinstance(layer, nn.Linear)] == [7, 64, 64]
 
