@@ -30,6 +30,7 @@ def _learner(settings: Settings, action_spec, compile_update: bool, seed: int = 
     update = make_update(loss, actor_optimizer, critic_optimizer, critic_loss_keys(settings.algo),
                          settings.optim.grad_clip, compile_update, make_smoothness_penalty(settings.algo, actor.module),
                          critic_loss=make_critic_loss(settings.algo, loss))  # fmt: skip
+    update.optimizers = (actor_optimizer, critic_optimizer)
     return loss, update
 
 
@@ -66,9 +67,19 @@ def test_compiled_update_matches_eager():
         assert ("loss_smoothness" in eager) == (step % 2 == 1), "the penalty rides with the actor step"
         for key in eager:
             torch.testing.assert_close(compiled[key], eager[key], rtol=1e-4, atol=1e-5, msg=f"step {step}: {key}")
-    (eager_loss, _), (compiled_loss, _) = learners
+    (eager_loss, eager_update), (compiled_loss, compiled_update) = learners
     moved = _max_actor_difference(eager_loss, compiled_loss)
     assert moved < 1e-5, f"actor parameters differ by {moved} after 6 steps"
+    # The compiled step runs Adam inside the graph; its state (step counts, moments) is what a checkpoint saves.
+    for name, eager_optimizer, compiled_optimizer in zip(("actor", "critic"), eager_update.optimizers,
+                                                         compiled_update.optimizers, strict=True):  # fmt: skip
+        eager_state, compiled_state = eager_optimizer.state_dict()["state"], compiled_optimizer.state_dict()["state"]
+        assert eager_state.keys() == compiled_state.keys(), f"{name} optimizer: state for different parameters"
+        for index, state in eager_state.items():
+            for key, value in state.items():
+                torch.testing.assert_close(compiled_state[index][key], value, rtol=1e-4, atol=1e-6,
+                                           msg=f"{name} optimizer parameter {index}: {key}")  # fmt: skip
+    assert eager_update.optimizers[0].state_dict()["state"][0]["step"].item() == 3, "3 actor steps in 6 updates"
 
 
 @torch._inductor.config.patch(fallback_random=True)
