@@ -28,6 +28,7 @@ from rip_torchrl.config import compose_config
 
 # rip-train's random warm-up frames; SB3's learning_starts is set to the same number.
 RANDOM_FRAMES = compose_config().collector.init_random_frames
+NUM_ENVS = compose_config().collector.num_envs
 # Issue 3's goal: first 100 % success within these, on every seed.
 GOAL_FRAMES, GOAL_MINUTES = 100_000, 10.0
 
@@ -146,7 +147,7 @@ def throughput(args: argparse.Namespace, scratch: Path) -> list[str]:
             f"{statistics.median(rates):,.0f} ({min(rates):,.0f}-{max(rates):,.0f}), N={len(rates)}",
         )
         for what, rates in (
-            ("rip-train (TD3, 8 batched envs, compiled update)", ours),
+            (f"rip-train (TD3, {NUM_ENVS} batched envs, compiled update)", ours),
             ("Stable-Baselines3 TD3 on the gymnasium adapter", theirs),
         )
     ]

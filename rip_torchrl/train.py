@@ -86,10 +86,15 @@ def make_training_env(cfg: DictConfig, num_envs: int, seed: int) -> TransformedE
     """The training env with `episode_reward` (a running episode return) for the stopping rule.
 
     Its resets follow `collector.upright_start_fraction` (the upright curriculum); `is_init`
-    marks each episode's first step, where OU exploration noise restarts.
+    marks each episode's first step, where OU exploration noise restarts. With
+    `collector.compile_dynamics` its RK4 period is compiled whatever `env.compile_dynamics` says:
+    that option stays off for the evaluation env and every other `make_env`, where a ~15 s
+    compile per batch shape would cost more than it saves.
     """
-    env = make_env(cfg, batch_size=(num_envs,), seed=seed)
     collector = build_dataclass(CollectorConfig, cfg.collector, "collector")
+    if collector.compile_dynamics:
+        cfg = OmegaConf.merge(cfg, {"env": {"compile_dynamics": True}})
+    env = make_env(cfg, batch_size=(num_envs,), seed=seed)
     env.base_env.reset_distribution = UprightCurriculum(
         env.base_env.reset_distribution, collector.upright_start_fraction, collector.upright_start_pendulum_angle
     )

@@ -1,5 +1,8 @@
-num_envs: 8                # envs stepped as one batch (vectorized collection)
+num_envs: 16               # envs stepped as one batch (vectorized collection)
 frames_per_batch: 64       # env steps per collector batch (all envs together)
+# torch.compile the training envs' RK4 period (the evaluation env keeps env.compile_dynamics). With 16
+# envs collection costs 0.07 ms per frame against 0.33 with 8 eager envs (BENCHMARKS.md).
+compile_dynamics: true
 init_random_frames: 5000   # uniformly random actions before the policy acts
 updates_per_frame: 1.0     # Table II "learning frequency 1": one gradient step per env step
 # Curriculum (ours; the seed resets every episode hanging): this share of the training episodes starts

@@ -95,6 +95,7 @@ class RotaryPendulumEnv(EnvBase):
         self._nominal_physical = physical_vector(plant, dtype=torch.float64)
         self._coefficients = self._lump(self._nominal_physical.expand(*self.batch_size, -1))
         self._generator = torch.Generator()
+        self.compile_dynamics = compile_dynamics
         # One fused kernel for plant, termination and reward: the env step's
         # eager overhead is otherwise several times the RK4 work at small batch.
         self._transition = (

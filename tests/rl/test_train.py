@@ -12,6 +12,7 @@ import torch
 from tensordict import TensorDict
 
 from rip_torchrl.config import build_dataclass, compose_config
+from rip_torchrl.envs.factory import make_env
 from rip_torchrl.rl import checkpoint
 from rip_torchrl.rl.agents import AlgoConfig, make_actor, make_critic, make_loss
 from rip_torchrl.train import make_training_env
@@ -25,8 +26,10 @@ TINY = [
     "train.eval_episodes=2",
     "train.checkpoint_every_frames=128",
     "logger.log_every_frames=64",
-    # the compiled update is checked against eager in test_update.py; here it would only add compile time
+    # the compiled update is checked against eager in test_update.py, the compiled env step in
+    # tests/envs/test_rotary_pendulum_env.py; here they would only add compile time
     "train.compile_update=false",
+    "collector.compile_dynamics=false",
 ]
 
 
@@ -149,3 +152,11 @@ def test_multirun_sweeps_seeds_through_the_joblib_launcher(tmp_path):
     assert "Joblib" in result.stdout + result.stderr
     for job in ("0", "1"):
         assert (tmp_path / job / "actor.pt").is_file()
+
+
+def test_collector_compile_dynamics_compiles_the_training_envs_alone():
+    cfg = compose_config([])
+    assert make_training_env(cfg, num_envs=2, seed=0).base_env.compile_dynamics, "the default training env"
+    assert not make_env(cfg, batch_size=(2,)).base_env.compile_dynamics, "the evaluation env keeps env.compile_dynamics"
+    eager = compose_config(["collector.compile_dynamics=false"])
+    assert not make_training_env(eager, num_envs=2, seed=0).base_env.compile_dynamics
