@@ -147,7 +147,7 @@ def throughput(args: argparse.Namespace, scratch: Path) -> list[str]:
             f"{statistics.median(rates):,.0f} ({min(rates):,.0f}-{max(rates):,.0f}), N={len(rates)}",
         )
         for what, rates in (
-            (f"rip-train (TD3, {NUM_ENVS} batched envs, compiled update)", ours),
+            (f"rip-train (TD3, {NUM_ENVS} batched envs with the compiled RK4 period, compiled update)", ours),
             ("Stable-Baselines3 TD3 on the gymnasium adapter", theirs),
         )
     ]
