@@ -96,7 +96,11 @@ def make_training_env(cfg: DictConfig, num_envs: int, seed: int) -> TransformedE
         cfg = OmegaConf.merge(cfg, {"env": {"compile_dynamics": True}})
     env = make_env(cfg, batch_size=(num_envs,), seed=seed)
     env.base_env.reset_distribution = UprightCurriculum(
-        env.base_env.reset_distribution, collector.upright_start_fraction, collector.upright_start_pendulum_angle
+        env.base_env.reset_distribution,
+        collector.upright_start_fraction,
+        collector.upright_start_pendulum_angle,
+        collector.upright_start_arm_velocity,
+        collector.upright_start_pendulum_velocity,
     )
     env.append_transform(RewardSum())
     env.append_transform(InitTracker())

@@ -6,9 +6,14 @@ compile_dynamics: true
 init_random_frames: 5000   # uniformly random actions before the policy acts
 updates_per_frame: 1.0     # Table II "learning frequency 1": one gradient step per env step
 # Curriculum (ours; the seed resets every episode hanging): this share of the training episodes starts
-# with the pendulum in upright_start_pendulum_angle (rad, zero velocities), so the catch and the balance
+# with the pendulum in upright_start_pendulum_angle (rad), so the catch and the balance
 # are learned before the first swing-up needs them; the first evaluation success came 2-4x sooner
 # (BENCHMARKS.md). The evaluation (rip-train's and rip-eval's) and the stopping window use only the
 # seed's reset. 0.0 trains on the seed's reset alone.
 upright_start_fraction: 0.5
 upright_start_pendulum_angle: [-0.3, 0.3]
+# The upright starts are catches (rad/s, uniform): a swing-up reaches upright still moving, and starts
+# at rest never showed the critic that. With them the first 100 % evaluation came at 90k/90k/95k
+# frames on seeds 0/1/2 (at rest: 95k/80k/125k; BENCHMARKS.md). [0.0, 0.0] starts them at rest.
+upright_start_arm_velocity: [-4.0, 4.0]
+upright_start_pendulum_velocity: [-4.0, 4.0]

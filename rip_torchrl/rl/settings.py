@@ -19,6 +19,8 @@ class CollectorConfig:
     # The upright curriculum (rip_torchrl/task/reset.py: UprightCurriculum); old runs' configs lack the keys.
     upright_start_fraction: float = 0.0
     upright_start_pendulum_angle: tuple[float, float] = (-0.3, 0.3)
+    upright_start_arm_velocity: tuple[float, float] = (0.0, 0.0)
+    upright_start_pendulum_velocity: tuple[float, float] = (0.0, 0.0)
     # torch.compile the training envs' RK4 period (env.compile_dynamics for them alone); old configs lack it.
     compile_dynamics: bool = False
 

@@ -48,18 +48,23 @@ class UprightCurriculum:
     """A training reset: `fraction` of the episodes start near upright, the others from `base`.
 
     Ours, not the seed's: with only hanging starts, the catch and the balance are first met
-    when a swing-up reaches them; starts at phi ~ U(pendulum_angle), zero velocities, let the
-    critic learn them from the start.
+    when a swing-up reaches them; starts at phi ~ U(pendulum_angle) let the critic learn them
+    from the start. The velocities ~ U(arm_velocity), U(pendulum_velocity) (rad/s) make them
+    catches as well: a swing-up arrives at upright still moving, and starts at rest never
+    showed the critic that.
     """
 
     base: ResetDistribution
     fraction: float
     pendulum_angle: tuple[float, float] = (-0.3, 0.3)
+    arm_velocity: tuple[float, float] = (0.0, 0.0)
+    pendulum_velocity: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.fraction <= 1.0:
             raise ValueError(f"upright_start_fraction = {self.fraction}: must be in [0, 1]")
-        _check_range("upright_start_pendulum_angle", self.pendulum_angle)
+        for name in ("pendulum_angle", "arm_velocity", "pendulum_velocity"):
+            _check_range(f"upright_start_{name}", getattr(self, name))
         low, high = self.pendulum_angle
         base_low, base_high = self.base.pendulum_angle
         if self.fraction > 0 and low <= base_high and base_low <= high:
@@ -76,7 +81,14 @@ class UprightCurriculum:
         draws = torch.rand((*shape, 2), generator=generator, dtype=torch.float64)
         low, high = self.pendulum_angle
         upright_angle = (low + (high - low) * draws[..., 1]).to(dtype)
-        states[..., 1] = torch.where(draws[..., 0] < self.fraction, upright_angle, states[..., 1])
+        upright = draws[..., 0] < self.fraction
+        states[..., 1] = torch.where(upright, upright_angle, states[..., 1])
+        ranges = (self.arm_velocity, self.pendulum_velocity)
+        if any(high > low for low, high in ranges):  # at rest: no extra draws, the same stream as before
+            low = torch.tensor([r[0] for r in ranges], dtype=torch.float64)
+            span = torch.tensor([r[1] - r[0] for r in ranges], dtype=torch.float64)
+            velocities = (low + span * torch.rand((*shape, 2), generator=generator, dtype=torch.float64)).to(dtype)
+            states[..., 2:4] = torch.where(upright.unsqueeze(-1), velocities, states[..., 2:4])
         return states
 
     def is_upright_start(self, initial_state: Tensor) -> Tensor:

@@ -40,6 +40,34 @@ def test_curriculum_starts_its_share_of_episodes_near_upright():
     assert (states[:, 2:] == 0).all()
 
 
+def test_curriculum_starts_are_catches_with_velocities_in_their_ranges():
+    curriculum = UprightCurriculum(
+        ResetDistribution(), fraction=0.5, arm_velocity=(-1.0, 1.0), pendulum_velocity=(-2.0, 2.0)
+    )
+    states = _sample(curriculum)
+    upright = curriculum.is_upright_start(states)
+    for column, bound in ((2, 1.0), (3, 2.0)):
+        velocity = states[upright, column]
+        print(f"state {column}: curriculum velocities in [{velocity.min():.3f}, {velocity.max():.3f}] (bound {bound})")
+        assert velocity.abs().max() <= bound and velocity.abs().max() > 0.95 * bound
+        assert velocity.mean().abs() < 0.05 * bound, "uniform about zero"
+    assert (states[~upright, 2:] == 0).all(), "the seed's starts stay at rest"
+    assert (states[:, 4] == 0).all(), "zero current"
+
+
+def test_a_curriculum_at_rest_draws_what_it_drew_before_the_velocity_ranges():
+    """Runs of the at-rest curriculum resume on the same random stream."""
+    at_rest = UprightCurriculum(ResetDistribution(), fraction=0.5)
+    generator = torch.Generator().manual_seed(0)
+    states = at_rest.sample(torch.Size([1000]), generator, torch.float64)
+    replay = torch.Generator().manual_seed(0)
+    seed_states = ResetDistribution().sample(torch.Size([1000]), replay, torch.float64)
+    draws = torch.rand((1000, 2), generator=replay, dtype=torch.float64)
+    expected_phi = torch.where(draws[:, 0] < 0.5, -0.3 + 0.6 * draws[:, 1], seed_states[:, 1])
+    assert torch.equal(states[:, 1], expected_phi)
+    assert torch.equal(generator.get_state(), replay.get_state()), "no extra draws"
+
+
 def test_no_curriculum_keeps_the_seeds_random_stream():
     """Runs started before the curriculum existed must draw the same initial states."""
     assert torch.equal(_sample(ResetDistribution()), _sample(UprightCurriculum(ResetDistribution(), fraction=0.0)))
@@ -52,6 +80,11 @@ def test_no_curriculum_keeps_the_seeds_random_stream():
 def test_bad_curriculum_is_refused(fraction, pendulum_angle, message):
     with pytest.raises(ValueError, match=message):
         UprightCurriculum(ResetDistribution(), fraction=fraction, pendulum_angle=pendulum_angle)
+
+
+def test_an_inverted_velocity_range_names_its_key():
+    with pytest.raises(ValueError, match=r"upright_start_pendulum_velocity = \(2.0, -2.0\)"):
+        UprightCurriculum(ResetDistribution(), fraction=0.5, pendulum_velocity=(2.0, -2.0))
 
 
 def test_training_takes_the_curriculum_and_evaluation_does_not():
