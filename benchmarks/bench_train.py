@@ -26,9 +26,10 @@ from report import commit, machine, replace_block, today
 
 from rip_torchrl.config import compose_config
 
+_COLLECTOR = compose_config().collector
 # rip-train's random warm-up frames; SB3's learning_starts is set to the same number.
-RANDOM_FRAMES = compose_config().collector.init_random_frames
-NUM_ENVS = compose_config().collector.num_envs
+RANDOM_FRAMES = _COLLECTOR.init_random_frames
+NUM_ENVS = _COLLECTOR.num_envs
 # Issue 3's goal: first 100 % success within these, on every seed.
 GOAL_FRAMES, GOAL_MINUTES = 100_000, 10.0
 

@@ -85,9 +85,9 @@ class UprightCurriculum:
         states[..., 1] = torch.where(upright, upright_angle, states[..., 1])
         ranges = (self.arm_velocity, self.pendulum_velocity)
         if any(high > low for low, high in ranges):  # at rest: no extra draws, the same stream as before
-            low = torch.tensor([r[0] for r in ranges], dtype=torch.float64)
+            lowest = torch.tensor([r[0] for r in ranges], dtype=torch.float64)
             span = torch.tensor([r[1] - r[0] for r in ranges], dtype=torch.float64)
-            velocities = (low + span * torch.rand((*shape, 2), generator=generator, dtype=torch.float64)).to(dtype)
+            velocities = (lowest + span * torch.rand((*shape, 2), generator=generator, dtype=torch.float64)).to(dtype)
             states[..., 2:4] = torch.where(upright.unsqueeze(-1), velocities, states[..., 2:4])
         return states
 
