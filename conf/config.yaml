@@ -29,6 +29,9 @@ train:                     # Table II: max 1000 episodes, window 10, stop at a w
   compile_update: true     # torch.compile the gradient step (~2.5x faster; ~30 s compile at start)
 
 hydra:
+  # A resumed run writes no .hydra/: with hydra.run.dir set to the run it resumes, Hydra would overwrite
+  # that run's saved config (which the resume and rip-eval read) with the resuming command's.
+  output_subdir: ${hydra_subdir_unless_resume:${resume}}
   launcher:
     n_jobs: 2              # this machine's cores; one torch thread per job
   run:

@@ -2,11 +2,13 @@
 
 One training step, top to bottom: the collector steps `collector.num_envs`
 envs with the exploration policy and hands over a batch; the batch goes into
-the replay buffer; for each collected frame one mini-batch is sampled and the
-critics take a gradient step; every `algo.policy_delay` steps the actor takes
-one and the target networks follow by a soft update. Finished episodes that
-started from the seed's reset (not from the upright curriculum) feed the window
-mean that the seed's stopping rule reads.
+the replay buffer; for each collected frame `collector.updates_per_frame`
+mini-batches are sampled and the critics take a gradient step on each; every
+`algo.policy_delay` steps the actor takes one, and the target networks and the
+averaged actor (`algo.actor_average_tau`: the actor that is evaluated, saved and
+exported) follow by a soft update. Finished episodes that started from the
+seed's reset (not from the upright curriculum) feed the window mean that the
+seed's stopping rule reads.
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ from rip_torchrl.rl.agents import (
     make_exploration_policy,
     make_loss,
 )
+from rip_torchrl.rl.averaging import AveragedActor
 from rip_torchrl.rl.n_step import NStepTransitions
 from rip_torchrl.rl.settings import CollectorConfig, Settings
 from rip_torchrl.rl.smoothness import make_smoothness_penalty
@@ -63,6 +66,8 @@ TRANSITION_KEYS = (
 LAST_CHECKPOINT = "last.pt"
 BEST_CHECKPOINT = "best.pt"
 FINAL_ACTOR = "actor.pt"
+# conf/config.yaml's hydra.output_subdir: no .hydra/ for a resumed run, whose run dir already has its own.
+OmegaConf.register_new_resolver("hydra_subdir_unless_resume", lambda resume: None if resume else ".hydra")
 
 
 @dataclass
@@ -189,6 +194,7 @@ def train(cfg: DictConfig) -> str:
     progress = Progress()
 
     last = run_dir / LAST_CHECKPOINT
+    saved_average = None
     if cfg.resume and last.is_file():
         state = checkpoint.load(last)
         loss.load_state_dict(state["loss"])
@@ -198,11 +204,17 @@ def train(cfg: DictConfig) -> str:
         progress = Progress(**state["progress"])
         torch.set_rng_state(state["torch_rng"])
         env.base_env.set_seed(int(state["env_seed"]))
+        saved_average = state.get("actor")
+    # Made after loading, so that a checkpoint without the average (older runs) starts it at the trained actor.
+    averaged_actor = AveragedActor(actor, settings.algo.actor_average_tau)
+    if saved_average is not None:
+        averaged_actor.module.load_state_dict(saved_average)
 
     def save_last() -> None:
         checkpoint.atomic_save(
             {
                 "loss": loss.state_dict(),
+                "actor": averaged_actor.module.state_dict(),
                 "actor_optimizer": actor_optimizer.state_dict(),
                 "critic_optimizer": critic_optimizer.state_dict(),
                 "replay_buffer": buffer.state_dict(),
@@ -217,7 +229,7 @@ def train(cfg: DictConfig) -> str:
 
     def save_actor(path: Path) -> None:
         checkpoint.atomic_save(
-            {"actor": actor.state_dict(), "algo": vars(settings.algo), "frames": progress.frames}, path
+            {"actor": averaged_actor.module.state_dict(), "algo": vars(settings.algo), "frames": progress.frames}, path
         )
 
     interrupted = False
@@ -280,6 +292,7 @@ def train(cfg: DictConfig) -> str:
                 losses.update(update(sample, update_actor))
                 if update_actor:
                     target_updater.step()
+                    averaged_actor.step()
 
         now = time.perf_counter()
         progress.elapsed_s += now - tick
@@ -287,7 +300,7 @@ def train(cfg: DictConfig) -> str:
         window_mean = progress.window_mean(settings.train.window)
         if progress.frames >= next_eval:
             next_eval += settings.train.eval_every_frames
-            eval_return, progress.last_eval_success = evaluate(eval_env, actor, seed=cfg.seed + 10_000)
+            eval_return, progress.last_eval_success = evaluate(eval_env, averaged_actor.module, seed=cfg.seed + 10_000)
             logger.log_scalar("eval/return", eval_return, step=progress.frames)
             logger.log_scalar("eval/success_rate", progress.last_eval_success, step=progress.frames)
             logger.log_scalar("eval/elapsed_s", progress.elapsed_s, step=progress.frames)

@@ -4,7 +4,10 @@ frames_per_batch: 64       # env steps per collector batch (all envs together)
 # envs collection costs 0.07 ms per frame against 0.33 with 8 eager envs (BENCHMARKS.md).
 compile_dynamics: true
 init_random_frames: 5000   # uniformly random actions before the policy acts
-updates_per_frame: 1.0     # Table II "learning frequency 1": one gradient step per env step
+# Table II's "learning frequency 1" (learn at every env step) with two mini-batch steps each time (ours):
+# with averaged actors the first 100 % evaluation came at 60k-80k frames on seeds 0-4 against 3 of 5
+# seeds within 100k with one step (BENCHMARKS.md). The throughput bench compares at 1.0, as SB3 runs.
+updates_per_frame: 2.0
 # Curriculum (ours; the seed resets every episode hanging): this share of the training episodes starts
 # with the pendulum in upright_start_pendulum_angle (rad), so the catch and the balance
 # are learned before the first swing-up needs them; the first evaluation success came 2-4x sooner

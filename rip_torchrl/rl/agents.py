@@ -28,6 +28,7 @@ from torchrl.modules import (
 from torchrl.objectives import DDPGLoss, LossModule, SACLoss, TD3Loss, ValueEstimators
 
 from rip_torchrl.envs.transforms import OBSERVATION_DIM
+from rip_torchrl.rl.averaging import check_average_tau
 from rip_torchrl.rl.soft_update import FusedSoftUpdate
 
 ALGORITHMS = ("td3", "ddpg", "sac")
@@ -57,6 +58,9 @@ class AlgoConfig:
     # LayerNorm after each hidden layer of the critics (not the actor, which is exported as the seed's
     # network); off by default for the same reason as the smoothness weights.
     critic_layer_norm: bool = False
+    # The evaluated and shipped actor is a Polyak average of the trained one (rl/averaging.py); 1.0 is
+    # the trained actor itself, which is what runs started before this key existed resume with.
+    actor_average_tau: float = 1.0
 
     def __post_init__(self) -> None:
         if self.name not in ALGORITHMS:
@@ -69,6 +73,7 @@ class AlgoConfig:
             raise ValueError(f"exploration = {self.exploration!r}: expected one of {', '.join(EXPLORATION_NOISES)}")
         if self.exploration_correlation_steps < 1:
             raise ValueError(f"exploration_correlation_steps = {self.exploration_correlation_steps}: must be >= 1")
+        check_average_tau(self.actor_average_tau)
         for key in ("smoothness_spatial_weight", "smoothness_temporal_weight"):
             if getattr(self, key) < 0:
                 raise ValueError(f"{key} = {getattr(self, key)}: must be >= 0")

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from omegaconf import OmegaConf
 from tensordict import TensorDict
 
 from rip_torchrl.config import build_dataclass, compose_config
@@ -95,7 +96,7 @@ def test_killed_run_resumes_with_its_counters(tmp_path):
     assert f"stopped: reached max_frames = {target}" in result.stdout
     resumed = checkpoint.load(tmp_path / "last.pt")["progress"]
     assert resumed["frames"] == target
-    assert resumed["updates"] == updates + 256
+    assert resumed["updates"] == updates + round(256 * compose_config().collector.updates_per_frame)
 
 
 def test_sigint_writes_a_checkpoint_and_exits_cleanly(tmp_path):
@@ -110,7 +111,8 @@ def test_sigint_writes_a_checkpoint_and_exits_cleanly(tmp_path):
 
 
 def test_saved_actor_reproduces_the_trained_actions(tmp_path):
-    assert _run(tmp_path, "train.max_frames=384").returncode == 0
+    # actor_average_tau = 1: the saved actor is the trained one (the average is tested below)
+    assert _run(tmp_path, "train.max_frames=384", "algo.actor_average_tau=1.0").returncode == 0
     cfg = compose_config()
     algo = build_dataclass(AlgoConfig, cfg.algo, "algo")
     env = make_training_env(cfg, 4, seed=0)
@@ -127,6 +129,23 @@ def test_saved_actor_reproduces_the_trained_actions(tmp_path):
             expected = trained_loss.actor_network(td.clone())["action"]
         torch.testing.assert_close(fresh(td.clone())["action"], expected, rtol=0, atol=0)
         assert not torch.allclose(untrained(td.clone())["action"], expected)
+
+
+def test_the_saved_actor_is_the_average_and_a_resume_keeps_it(tmp_path):
+    # So slow an average that it stays near the initial weights while the trained actor moves away.
+    assert _run(tmp_path, "train.max_frames=384", "algo.actor_average_tau=1e-6").returncode == 0
+    last = checkpoint.load(tmp_path / "last.pt")
+    averaged, trained = last["actor"], last["loss"]
+    final = checkpoint.load(tmp_path / "actor.pt")["actor"]
+    assert all(torch.equal(value, final[key]) for key, value in averaged.items()), "actor.pt is the average"
+    distance = max((averaged[key] - trained[f"actor_network_params.{key}"]).abs().max().item() for key in averaged)
+    assert distance > 1e-3, "the trained actor moved away from the average"
+    assert _run(tmp_path, f"resume={tmp_path}", "train.max_frames=512").returncode == 0
+    saved_config = OmegaConf.load(tmp_path / ".hydra" / "config.yaml")
+    assert saved_config.algo.actor_average_tau == 1e-6, "resuming into the run dir kept the run's own config"
+    resumed = checkpoint.load(tmp_path / "actor.pt")["actor"]
+    drift = max((resumed[key] - averaged[key]).abs().max().item() for key in averaged)
+    assert drift < distance / 100, "the resumed run continued the saved average, not a copy of the trained actor"
 
 
 def test_same_seed_same_frames_and_losses(tmp_path):
