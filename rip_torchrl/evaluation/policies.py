@@ -123,8 +123,9 @@ def checkpoint_file(path: Path) -> Path:
 
 
 def load_checkpoint_actor(path: Path, env: TransformedEnv) -> ActorPolicy:
-    """The actor of a `rip-train` checkpoint: `actor.pt`/`best.pt` hold its weights, `last.pt` the
-    whole loss module (the actor's weights under `actor_network_params.`)."""
+    """The actor of a `rip-train` checkpoint: `actor.pt`, `best.pt` and `last.pt` hold its weights
+    under `actor` (the averaged actor, `algo.actor_average_tau`); a `last.pt` from before that key
+    only the loss module, whose trained actor is under `actor_network_params.`."""
     file = checkpoint_file(path)
     try:
         payload = checkpoint.load(file)
