@@ -5,7 +5,7 @@ frames_per_batch: 64       # env steps per collector batch (all envs together)
 compile_dynamics: true
 init_random_frames: 5000   # uniformly random actions before the policy acts
 # Table II's "learning frequency 1" (learn at every env step) with two mini-batch steps each time (ours):
-# with averaged actors the first 100 % evaluation came at 60k-80k frames on seeds 0-4 against 3 of 5
+# with the averaged actor the first 100 % evaluation came at 60k-90k frames on seeds 0-4 against 3 of 5
 # seeds within 100k with one step (BENCHMARKS.md). The throughput bench compares at 1.0, as SB3 runs.
 updates_per_frame: 2.0
 # Curriculum (ours; the seed resets every episode hanging): this share of the training episodes starts
