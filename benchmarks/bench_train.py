@@ -95,7 +95,8 @@ def learn(args: argparse.Namespace, scratch: Path) -> list[str]:
 
 def torchrl_steps_per_second(run_dir: Path, frames: int) -> float:
     """Steady-state env-steps/s of `rip-train`: the logged intervals after the warm-up and the compile."""
-    # One gradient step per env step, as SB3's run (the default config takes collector.updates_per_frame).
+    # One gradient step per env step, as SB3's run (the default config takes collector.updates_per_frame
+    # 2). The averaged actor stays on: it is rip-train's own per-update cost, which SB3 does not pay.
     train_run(run_dir, [f"train.max_frames={RANDOM_FRAMES + frames}", "collector.updates_per_frame=1",
                         "train.eval_every_frames=10000000",
                         "train.checkpoint_every_frames=10000000", "logger.log_every_frames=1000"])  # fmt: skip

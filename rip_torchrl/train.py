@@ -67,7 +67,7 @@ LAST_CHECKPOINT = "last.pt"
 BEST_CHECKPOINT = "best.pt"
 FINAL_ACTOR = "actor.pt"
 # conf/config.yaml's hydra.output_subdir: no .hydra/ for a resumed run, whose run dir already has its own.
-OmegaConf.register_new_resolver("hydra_subdir_unless_resume", lambda resume: None if resume else ".hydra")
+OmegaConf.register_new_resolver("hydra_subdir_unless_resume", lambda resume: None if resume else ".hydra", replace=True)
 
 
 @dataclass
@@ -207,7 +207,7 @@ def train(cfg: DictConfig) -> str:
         saved_average = state.get("actor")
     # Made after loading, so that a checkpoint without the average (older runs) starts it at the trained actor.
     averaged_actor = AveragedActor(actor, settings.algo.actor_average_tau)
-    if saved_average is not None:
+    if saved_average is not None and averaged_actor.module is not actor:  # tau 1: the trained actor is loaded
         averaged_actor.module.load_state_dict(saved_average)
 
     def save_last() -> None:

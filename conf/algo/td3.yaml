@@ -20,7 +20,8 @@ hidden_sizes: [64, 64]     # seed Figs. 5-6: 64-64 ReLU actor and critics
 critic_layer_norm: true
 # Ours: the evaluated, saved (best.pt, actor.pt) and exported actor is a Polyak average of the trained
 # one, w_avg <- w_avg + tau (w - w_avg) after each actor update, so over the last ~1/tau actor updates
-# (4,000 frames at collector.updates_per_frame 2). The trained actor's evaluation swung by tens of
+# (4,000 frames at collector.updates_per_frame 2 and policy_delay 2; 2,000 for ddpg and sac, whose
+# actor updates at every gradient step). The trained actor's evaluation swung by tens of
 # percent from one 5k-frame evaluation to the next; the average's far less (BENCHMARKS.md).
 # 1.0 evaluates and ships the trained actor itself.
 actor_average_tau: 2.5e-4

@@ -10,6 +10,15 @@ from rip_torchrl.rl.averaging import AveragedActor
 from rip_torchrl.train import make_training_env
 
 
+def _loss(algo_name: str):
+    cfg = compose_config([f"algo={algo_name}"])
+    algo = build_dataclass(AlgoConfig, cfg.algo, "algo")
+    spec = make_training_env(cfg, 1, seed=0).action_spec_unbatched
+    actor = make_actor(algo, spec)
+    loss, _ = make_loss(algo, actor, make_critic(algo), spec)
+    return actor, loss, torch.optim.Adam(actor_parameters(loss), lr=1e-2)
+
+
 def _trained_weights(loss) -> dict[str, torch.Tensor]:
     """The actor's weights as the loss (and so `last.pt`) holds them, keyed like the actor's state dict."""
     prefix = "actor_network_params."
@@ -25,35 +34,49 @@ def _actor_step(loss, optimizer) -> None:
     optimizer.step()
 
 
-@pytest.mark.parametrize("algo_name", ["td3", "sac"])
-def test_the_average_follows_each_actor_update_by_tau(algo_name):
-    cfg = compose_config([f"algo={algo_name}"])
-    algo = build_dataclass(AlgoConfig, cfg.algo, "algo")
-    spec = make_training_env(cfg, 1, seed=0).action_spec_unbatched
-    torch.manual_seed(0)
-    actor = make_actor(algo, spec)
-    loss, _ = make_loss(algo, actor, make_critic(algo), spec)
-    optimizer = torch.optim.Adam(actor_parameters(loss), lr=1e-2)
-    tau = 0.1
-    averaged = AveragedActor(actor, tau)
-    assert averaged.module is not actor
-    for _ in range(3):
+def _assert_follows_by_tau(averaged: AveragedActor, loss, optimizer, steps: int = 3) -> None:
+    trained = _trained_weights(loss)
+    for _ in range(steps):
         before = {key: value.clone() for key, value in averaged.module.state_dict().items()}
+        previous = trained
         _actor_step(loss, optimizer)
         trained = _trained_weights(loss)
-        assert any(not torch.equal(trained[key], before[key]) for key in before), "the optimizer moved the actor"
+        assert any(not torch.equal(trained[key], previous[key]) for key in trained), "the optimizer moved the actor"
         averaged.step()
         for key, value in averaged.module.state_dict().items():
-            torch.testing.assert_close(value, before[key] + tau * (trained[key] - before[key]))
+            torch.testing.assert_close(value, before[key] + averaged.tau * (trained[key] - before[key]))
+
+
+@pytest.mark.parametrize("algo_name", ["td3", "ddpg", "sac"])
+def test_the_average_follows_each_actor_update_by_tau(algo_name):
+    torch.manual_seed(0)
+    actor, loss, optimizer = _loss(algo_name)
+    averaged = AveragedActor(actor, 0.1)
+    assert averaged.module is not actor
+    _assert_follows_by_tau(averaged, loss, optimizer)
+
+
+def test_the_average_keeps_following_after_a_checkpoint_is_loaded():
+    # As in a resumed run: the loss (trained actor) is loaded before the average is made.
+    torch.manual_seed(0)
+    _, saved_loss, saved_optimizer = _loss("td3")
+    _actor_step(saved_loss, saved_optimizer)
+    actor, loss, optimizer = _loss("td3")
+    loss.load_state_dict(saved_loss.state_dict())
+    averaged = AveragedActor(actor, 0.1)
+    for key, value in averaged.module.state_dict().items():
+        torch.testing.assert_close(value, _trained_weights(saved_loss)[key], rtol=0, atol=0)
+    _assert_follows_by_tau(averaged, loss, optimizer)
 
 
 def test_tau_one_is_the_trained_actor_itself():
-    cfg = compose_config()
-    algo = build_dataclass(AlgoConfig, cfg.algo, "algo")
-    actor = make_actor(algo, make_training_env(cfg, 1, seed=0).action_spec_unbatched)
+    torch.manual_seed(0)
+    actor, loss, optimizer = _loss("td3")
     averaged = AveragedActor(actor, 1.0)
+    _actor_step(loss, optimizer)
     averaged.step()
-    assert averaged.module is actor
+    for key, value in averaged.module.state_dict().items():
+        torch.testing.assert_close(value, _trained_weights(loss)[key], rtol=0, atol=0)
 
 
 @pytest.mark.parametrize("tau", ["0", "1.5", "-0.1"])

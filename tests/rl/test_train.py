@@ -131,6 +131,10 @@ def test_saved_actor_reproduces_the_trained_actions(tmp_path):
         assert not torch.allclose(untrained(td.clone())["action"], expected)
 
 
+def _distance(first: dict[str, torch.Tensor], second: dict[str, torch.Tensor]) -> float:
+    return sum((first[key] - second[key]).square().sum().item() for key in first) ** 0.5
+
+
 def test_the_saved_actor_is_the_average_and_a_resume_keeps_it(tmp_path):
     # So slow an average that it stays near the initial weights while the trained actor moves away.
     assert _run(tmp_path, "train.max_frames=384", "algo.actor_average_tau=1e-6").returncode == 0
@@ -140,12 +144,22 @@ def test_the_saved_actor_is_the_average_and_a_resume_keeps_it(tmp_path):
     assert all(torch.equal(value, final[key]) for key, value in averaged.items()), "actor.pt is the average"
     distance = max((averaged[key] - trained[f"actor_network_params.{key}"]).abs().max().item() for key in averaged)
     assert distance > 1e-3, "the trained actor moved away from the average"
+    best = checkpoint.load(tmp_path / "best.pt")["actor"]  # saved at an earlier evaluation
+    assert max((best[key] - averaged[key]).abs().max().item() for key in averaged) < distance / 100, "best.pt too"
     assert _run(tmp_path, f"resume={tmp_path}", "train.max_frames=512").returncode == 0
     saved_config = OmegaConf.load(tmp_path / ".hydra" / "config.yaml")
     assert saved_config.algo.actor_average_tau == 1e-6, "resuming into the run dir kept the run's own config"
     resumed = checkpoint.load(tmp_path / "actor.pt")["actor"]
     drift = max((resumed[key] - averaged[key]).abs().max().item() for key in averaged)
     assert drift < distance / 100, "the resumed run continued the saved average, not a copy of the trained actor"
+    # Resumed with the trained actor itself as the saved actor (tau 1), it goes on from the trained weights.
+    prefix = "actor_network_params."
+    trained = {
+        k[len(prefix) :]: v for k, v in checkpoint.load(tmp_path / "last.pt")["loss"].items() if k.startswith(prefix)
+    }
+    assert _run(tmp_path, f"resume={tmp_path}", "train.max_frames=640", "algo.actor_average_tau=1.0").returncode == 0
+    final = checkpoint.load(tmp_path / "actor.pt")["actor"]
+    assert _distance(final, trained) < _distance(final, resumed), "the saved average did not replace the trained actor"
 
 
 def test_same_seed_same_frames_and_losses(tmp_path):
