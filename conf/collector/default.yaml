@@ -6,7 +6,8 @@ compile_dynamics: true
 init_random_frames: 5000   # uniformly random actions before the policy acts
 # Table II's "learning frequency 1" (learn at every env step) with two mini-batch steps each time (ours):
 # with the averaged actor the first 100 % evaluation came at 60k-90k frames on seeds 0-4 against 3 of 5
-# seeds within 100k with one step; over seeds 0-9, 8 of 10 within 100k and all by 110k (BENCHMARKS.md). The throughput bench compares at 1.0, as SB3 runs.
+# seeds within 100k with one step; over seeds 0-9, 8 of 10 within 100k and all by 110k
+# (BENCHMARKS.md). The throughput bench compares at 1.0, as SB3 runs.
 updates_per_frame: 2.0
 # Curriculum (ours; the seed resets every episode hanging): this share of the training episodes starts
 # with the pendulum in upright_start_pendulum_angle (rad), so the catch and the balance
