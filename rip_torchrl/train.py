@@ -207,8 +207,8 @@ def train(cfg: DictConfig) -> str:
         saved_average = state.get("actor")
     # Made after loading, so that a checkpoint without the average (older runs) starts it at the trained actor.
     averaged_actor = AveragedActor(actor, settings.algo.actor_average_tau)
-    if saved_average is not None and averaged_actor.module is not actor:  # tau 1: the trained actor is loaded
-        averaged_actor.module.load_state_dict(saved_average)
+    if saved_average is not None:
+        averaged_actor.load_state_dict(saved_average)
 
     def save_last() -> None:
         checkpoint.atomic_save(

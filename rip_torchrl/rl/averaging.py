@@ -27,10 +27,17 @@ class AveragedActor:
         check_average_tau(tau)
         self.tau = tau
         self.module = actor if tau == 1 else copy.deepcopy(actor)
-        self._averaged, self._trained = list(self.module.parameters()), list(actor.parameters())
+        # (averaged, trained) parameter lists; None for tau 1, where there is nothing to follow
+        self._pairs = None if tau == 1 else (list(self.module.parameters()), list(actor.parameters()))
 
     @torch.no_grad()
     def step(self) -> None:
         """Follow the trained actor by one actor update."""
-        if self._averaged[0] is not self._trained[0]:
-            torch._foreach_lerp_(self._averaged, self._trained, self.tau)
+        if self._pairs is not None:
+            torch._foreach_lerp_(*self._pairs, self.tau)
+
+    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        """Restore a saved average. With tau 1 the module is the trained actor, whose weights come
+        with the loss's state, so a saved average (of a run with tau < 1) must not replace them."""
+        if self._pairs is not None:
+            self.module.load_state_dict(state)

@@ -15,6 +15,13 @@ def _check_range(key: str, bounds: tuple[float, float]) -> None:
         raise ValueError(f"{key} = ({low}, {high}): need finite low <= high")
 
 
+def _uniform(ranges: tuple[tuple[float, float], ...], shape: torch.Size, generator: torch.Generator) -> Tensor:
+    """[*shape, len(ranges)] float64 draws, component i ~ U(ranges[i])."""
+    low = torch.tensor([r[0] for r in ranges], dtype=torch.float64)
+    span = torch.tensor([r[1] - r[0] for r in ranges], dtype=torch.float64)
+    return low + span * torch.rand((*shape, len(ranges)), generator=generator, dtype=torch.float64)
+
+
 @dataclass(frozen=True)
 class ResetDistribution:
     """Uniform ranges (low, high) for each initial state component; current starts at 0 A.
@@ -35,10 +42,7 @@ class ResetDistribution:
     def sample(self, shape: torch.Size, generator: torch.Generator, dtype: torch.dtype) -> Tensor:
         """Initial states [*shape, 5]: [theta, phi, dtheta, dphi, current]."""
         ranges = (self.arm_angle, self.pendulum_angle, self.arm_velocity, self.pendulum_velocity)
-        low = torch.tensor([r[0] for r in ranges], dtype=torch.float64)
-        span = torch.tensor([r[1] - r[0] for r in ranges], dtype=torch.float64)
-        uniform = torch.rand((*shape, 4), generator=generator, dtype=torch.float64)
-        mechanical = low + span * uniform
+        mechanical = _uniform(ranges, shape, generator)
         current = torch.zeros((*shape, 1), dtype=torch.float64)
         return torch.cat((mechanical, current), dim=-1).to(dtype)
 
@@ -85,9 +89,7 @@ class UprightCurriculum:
         states[..., 1] = torch.where(upright, upright_angle, states[..., 1])
         ranges = (self.arm_velocity, self.pendulum_velocity)
         if any(high > low for low, high in ranges):  # at rest: no extra draws, the same stream as before
-            lowest = torch.tensor([r[0] for r in ranges], dtype=torch.float64)
-            span = torch.tensor([r[1] - r[0] for r in ranges], dtype=torch.float64)
-            velocities = (lowest + span * torch.rand((*shape, 2), generator=generator, dtype=torch.float64)).to(dtype)
+            velocities = _uniform(ranges, shape, generator).to(dtype)
             states[..., 2:4] = torch.where(upright.unsqueeze(-1), velocities, states[..., 2:4])
         return states
 
