@@ -6,55 +6,106 @@ feedback u_k = K [theta, phi, dtheta, dphi, u_{k-1}] on the ZOH-discretized line
 state [theta, phi, dtheta, dphi, i, u_{k-1}]. This finds the K of least closed-loop spectral radius
 (cross-entropy search) and prints how far K may be scaled or perturbed before the loop goes unstable.
 
-    python benchmarks/balance_margin.py [plant]      # default seed_rip
+Then the robust design: plants drawn like the env's domain randomization (every physical parameter
+times 1 + U(-r, r), or the per-parameter ranges of conf/env/sim2real.yaml), each with 0 and 1 step of
+action delay (the voltage applied during period k is then u_{k-1}). A second search minimizes the worst
+radius over 15 such plants x 2 delays; both K are evaluated on 45 held-out plants x 2 delays.
+
+    python benchmarks/balance_margin.py [plant] [--range 0.2 | --preset sim2real] [--seed 0]
 """
 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 
 import torch
+from torch import Tensor
 
-from rip_torchrl.config import compose_config
+from rip_torchrl.config import build_dataclass, compose_config
 from rip_torchrl.control.lqr import discretize_zoh
-from rip_torchrl.plant.dynamics import linearize_upright
-from rip_torchrl.plant.params import load_plant
+from rip_torchrl.plant.dynamics import PHYSICAL_KEYS, linearize_upright, physical_vector
+from rip_torchrl.plant.params import PlantParams, load_plant
+from rip_torchrl.task.randomization import DomainRandomization
+
+TRAIN_PLANTS, HELD_OUT_PLANTS, DELAYS = 15, 45, (0, 1)
 
 
-def closed_loop(ad: torch.Tensor, bd: torch.Tensor, gain: torch.Tensor, max_voltage: float) -> torch.Tensor:
-    """The closed-loop matrix for gains [N, 5] (normalized action per theta, phi, dtheta, dphi, u_prev)."""
-    n = ad.shape[0]
+def closed_loop(ad: Tensor, bd: Tensor, gain: Tensor, max_voltage: Tensor | float, delay_steps: int = 0) -> Tensor:
+    """Closed-loop matrices [..., N, 6, 6] for plants ad [..., 5, 5], bd [..., 5, 1] and gains [N, 5].
+
+    The gains map (theta, phi, dtheta, dphi, u_prev) to the normalized action u_k; the voltage is
+    u * max_voltage (a float or [...]). The loop state is [x_k, u_{k-1}]: with `delay_steps` 0 the
+    voltage of period k is u_k, with 1 it is u_{k-1}.
+    """
+    n = ad.shape[-1]
     feedback = torch.zeros(gain.shape[0], n + 1, dtype=torch.float64)  # u_k as a function of the loop state
     feedback[:, :4] = gain[:, :4]
     feedback[:, n] = gain[:, 4]
-    loop = torch.zeros(gain.shape[0], n + 1, n + 1, dtype=torch.float64)
-    loop[:, :n, :n] = ad
-    loop[:, :n, :] += max_voltage * bd[:, 0].view(1, n, 1) * feedback.unsqueeze(1)
-    loop[:, n, :] = feedback
+    drive = (torch.as_tensor(max_voltage, dtype=torch.float64)[..., None, None] * bd)[..., None, :, :]  # [..., 1, n, 1]
+    loop = torch.zeros(*ad.shape[:-2], gain.shape[0], n + 1, n + 1, dtype=torch.float64)
+    loop[..., :n, :n] = ad[..., None, :, :]
+    if delay_steps == 0:
+        loop[..., :n, :] += drive * feedback.unsqueeze(-2)
+    elif delay_steps == 1:
+        loop[..., :n, n] += drive[..., 0]
+    else:
+        raise ValueError(f"delay_steps = {delay_steps}: only 0 and 1 are modelled")
+    loop[..., n, :] = feedback
     return loop
 
 
-def spectral_radius(ad, bd, gain, max_voltage) -> torch.Tensor:
-    return torch.linalg.eigvals(closed_loop(ad, bd, gain, max_voltage)).abs().amax(-1)
+def spectral_radius(ad: Tensor, bd: Tensor, gain: Tensor, max_voltage: Tensor | float, delay_steps: int = 0) -> Tensor:
+    """Closed-loop spectral radius [..., N] (see `closed_loop`); below 1 is stable."""
+    return torch.linalg.eigvals(closed_loop(ad, bd, gain, max_voltage, delay_steps)).abs().amax(-1)
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("plant", nargs="?", default="seed_rip")
-    args = parser.parse_args()
-    plant = load_plant(args.plant)
-    period = compose_config().env.period  # Ts (s) of the training env (conf/env/default.yaml)
-    ad, bd = discretize_zoh(*linearize_upright(plant, quasi_static=False), period)
-    volts = plant.motor.max_voltage
-    generator = torch.Generator().manual_seed(0)
+def discrete_plant(plant: PlantParams, period: float) -> tuple[Tensor, Tensor]:
+    """ZOH (Ad, Bd) of the upright linearization with the dynamic motor, float64."""
+    return discretize_zoh(*linearize_upright(plant, quasi_static=False), period)
+
+
+def perturbed_plants(
+    plant: PlantParams, randomization: DomainRandomization, count: int, period: float, generator: torch.Generator
+) -> tuple[Tensor, Tensor, Tensor]:
+    """(Ad [count, 5, 5], Bd [count, 5, 1], max_voltage [count]) of plants drawn as the env draws them."""
+    physical = randomization.sample(physical_vector(plant, torch.float64), torch.Size([count]), generator)
+    samples = [plant.replace(**dict(zip(PHYSICAL_KEYS, row.tolist(), strict=True))) for row in physical]
+    ad, bd = zip(*(discrete_plant(sample, period) for sample in samples), strict=True)
+    return torch.stack(ad), torch.stack(bd), physical[:, PHYSICAL_KEYS.index("motor.max_voltage")]
+
+
+def worst_radius(plants: tuple[Tensor, Tensor, Tensor], gain: Tensor) -> Tensor:
+    """Worst spectral radius [N] over the plants, each with 0 and 1 step of action delay."""
+    radii = [spectral_radius(*plants[:2], gain, plants[2], delay).amax(0) for delay in DELAYS]
+    return torch.stack(radii).amax(0)
+
+
+def cross_entropy(
+    cost: Callable[[Tensor], Tensor],
+    generator: torch.Generator,
+    iterations: int = 200,
+    population: int = 400,
+    elite: int = 40,
+) -> Tensor:
+    """The gain [5] of least `cost(gains [N, 5]) -> [N]`, by the cross-entropy method."""
     mean = torch.zeros(5, dtype=torch.float64)
     std = torch.tensor([2.0, 10.0, 0.5, 1.0, 1.0], dtype=torch.float64)
-    for _ in range(200):
-        gains = mean + std * torch.randn(400, 5, generator=generator, dtype=torch.float64)
-        elite = gains[spectral_radius(ad, bd, gains, volts).argsort()[:40]]
-        mean, std = elite.mean(0), elite.std(0) + 1e-4
+    for _ in range(iterations):
+        gains = mean + std * torch.randn(population, 5, generator=generator, dtype=torch.float64)
+        best = gains[cost(gains).argsort()[:elite]]
+        mean, std = best.mean(0), best.std(0) + 1e-4
+    return mean
+
+
+def nominal_analysis(name: str, plant: PlantParams, period: float, seed: int) -> Tensor:
+    """Print the nominal-optimal gain and its margins; return it [5]."""
+    ad, bd = discrete_plant(plant, period)
+    volts = plant.motor.max_voltage
+    generator = torch.Generator().manual_seed(seed)
+    mean = cross_entropy(lambda gains: spectral_radius(ad, bd, gains, volts), generator)
     best = mean.unsqueeze(0)
-    print(f"{args.plant}: L/R = {1e3 * plant.motor.inductance / plant.motor.resistance:.1f} ms")
+    print(f"{name}: L/R = {1e3 * plant.motor.inductance / plant.motor.resistance:.1f} ms")
     gains = [round(value, 3) for value in mean.tolist()]
     print(f"best radius {spectral_radius(ad, bd, best, volts).item():.4f} with gains per theta, phi, dtheta, dphi, "
           f"u_prev = {gains} (phi: {mean[1].item() * volts:.0f} V/rad)")  # fmt: skip
@@ -66,6 +117,62 @@ def main() -> None:
         perturbed = best * (1 + relative * torch.randn(4000, 5, generator=generator, dtype=torch.float64))
         stable = (spectral_radius(ad, bd, perturbed, volts) < 1).double().mean().item()
         print(f"random relative error {relative:.2f} per gain: {stable:.1%} of the loops stable")
+    return mean
+
+
+def describe(randomization: DomainRandomization) -> str:
+    """The ranges in words: one for all parameters, or the nonzero ones by key."""
+    values = randomization.ranges.tolist()
+    if len(set(values)) == 1:
+        return f"+-{values[0]:.0%} on every parameter"
+    return ", ".join(f"{key} +-{value:.0%}" for key, value in zip(PHYSICAL_KEYS, values, strict=True) if value)
+
+
+def report(label: str, plants: tuple[Tensor, Tensor, Tensor], gain: Tensor) -> None:
+    """Print, per delay and over both, the stable fraction, worst and median radius of one gain [5]."""
+    per_delay = torch.stack([spectral_radius(*plants[:2], gain.unsqueeze(0), plants[2], d)[:, 0] for d in DELAYS])
+    parts = []
+    for title, radii in (("delay 0", per_delay[0]), ("delay 1", per_delay[1]), ("both", per_delay.flatten())):
+        stable = (radii < 1).double().mean().item()
+        parts.append(f"{title}: {stable:.0%} stable, worst {radii.max():.4f}, median {radii.median():.4f}")
+    print(f"  {label}: " + "; ".join(parts))
+
+
+def robust_analysis(
+    plant: PlantParams, randomization: DomainRandomization, period: float, seed: int, nominal: Tensor
+) -> None:
+    """Search K for the worst radius over training plants; compare it with `nominal` on held-out plants."""
+    sampler = torch.Generator().manual_seed(seed)
+    train = perturbed_plants(plant, randomization, TRAIN_PLANTS, period, sampler)
+    held_out = perturbed_plants(plant, randomization, HELD_OUT_PLANTS, period, sampler)
+    robust = cross_entropy(lambda gains: worst_radius(train, gains), torch.Generator().manual_seed(seed + 1))
+    print(f"robust design: {TRAIN_PLANTS} plants ({describe(randomization)}) x delay {DELAYS}")
+    gains = [round(value, 3) for value in robust.tolist()]
+    print(f"  worst training radius {worst_radius(train, robust.unsqueeze(0)).item():.4f} with gains {gains} "
+          f"(phi: {robust[1].item() * plant.motor.max_voltage:.0f} V/rad nominal)")  # fmt: skip
+    print(f"held-out: {HELD_OUT_PLANTS} plants x delay {DELAYS}")
+    report("robust K ", held_out, robust)
+    report("nominal K", held_out, nominal)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("plant", nargs="?", default="seed_rip")
+    spread = parser.add_mutually_exclusive_group()
+    spread.add_argument("--range", type=float, default=0.2, help="relative range r on every physical parameter")
+    spread.add_argument("--preset", choices=["sim2real"], help="the per-parameter ranges of conf/env/<preset>.yaml")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    plant = load_plant(args.plant)
+    if args.preset:
+        env = compose_config([f"env={args.preset}"]).env
+        randomization = build_dataclass(DomainRandomization, env.randomization, "env.randomization")
+    else:
+        env = compose_config().env
+        randomization = DomainRandomization(relative_range=args.range)
+    period = env.period  # Ts (s) of the training env (conf/env/*.yaml)
+    nominal = nominal_analysis(args.plant, plant, period, args.seed)
+    robust_analysis(plant, randomization, period, args.seed, nominal)
 
 
 if __name__ == "__main__":

@@ -2,8 +2,8 @@
 #   rip-train plant=qube_servo2 algo=ddpg optim.actor_lr=3e-4 seed=3
 defaults:
   - plant: seed_rip
-  - reward: default
-  - env: default
+  - reward: balance           # eq. 20 with balance costs that a critic resolves (conf/reward/balance.yaml)
+  - env: sim2real           # train as deployed: the firmware's sensors, latency, a realistic uncertainty
   - algo: td3
   - collector: default
   - replay_buffer: default
@@ -18,8 +18,8 @@ resume: null               # a run directory to continue from its last checkpoin
 train:                     # Table II: max 1000 episodes, window 10, stop at a window mean return
   max_episodes: 1000
   window: 10
-  stop_return: 500.0       # the seed's 860 is on its own unpublished reward scale; 500 on reward=default
-                           # means what 860 means on reward=seed_scale (docs/reward.md)
+  stop_return: 450.0       # reward=balance (500 on reward=default, where it means what the seed's 860 means on
+                           # reward=seed_scale; docs/reward.md). The classical baseline scores 477 on balance
   stop_success_rate: 1.0   # also stop once the deterministic actor succeeds on every evaluation episode
   max_frames: 1000000      # a hard cap on environment steps
   eval_every_frames: 10000

@@ -39,6 +39,7 @@ from rip_torchrl.envs.factory import make_env
 from rip_torchrl.rl import checkpoint
 from rip_torchrl.rl.agents import (
     actor_parameters,
+    critic_in_keys,
     critic_loss_keys,
     critic_parameters,
     make_actor,
@@ -265,7 +266,8 @@ def train(cfg: DictConfig) -> str:
                          make_smoothness_penalty(settings.algo, actor.module),
                          critic_loss=make_critic_loss(settings.algo, loss))  # fmt: skip
     to_transitions = NStepTransitions(settings.replay_buffer.n_steps, settings.algo.gamma)
-    stored_keys = TRANSITION_KEYS + to_transitions.added_keys
+    privileged = ("privileged", ("next", "privileged")) if "privileged" in critic_in_keys(settings.algo) else ()
+    stored_keys = TRANSITION_KEYS + privileged + to_transitions.added_keys
     upright_episodes = UprightEpisodes(env.base_env.reset_distribution, settings.collector.num_envs)
     for batch in collector:
         transitions = to_transitions(batch)

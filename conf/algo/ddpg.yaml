@@ -4,3 +4,6 @@ defaults:
   - _self_
 name: ddpg
 policy_delay: 1
+# Asymmetric actor-critic (ours): the critics also read the env's `privileged` key (true state with the motor
+# current, the episode's parameters and latency); the exported actor sees only the observation.
+critic_privileged: false

@@ -7,3 +7,6 @@ policy_delay: 1
 # The smoothness penalties act on a deterministic actor's output; SAC's stochastic actor goes without.
 smoothness_spatial_weight: 0.0
 smoothness_temporal_weight: 0.0
+# Asymmetric actor-critic (ours): the critics also read the env's `privileged` key (true state with the motor
+# current, the episode's parameters and latency); the exported actor sees only the observation.
+critic_privileged: false

@@ -1,11 +1,13 @@
-# The training environment: the seed's Ts, Tf and reset, ideal sensors.
+# The seed's environment: its Ts, Tf and reset, ideal sensors, the nominal plant, no latency (Table III's
+# conditions). rip-train trains on env=sim2real (the realistic model of a rig) built on top of this.
 period: 0.005              # Ts (s), 200 Hz
 episode_time: 5.0          # Tf (s): 1000 steps, then truncation
 substeps: 4                # RK4 steps per period (1.25 ms); docs/model.md has the error study
 motor_model: auto          # auto | dynamic | quasi_static (rip_torchrl/plant/simulator.py)
 compile_dynamics: false    # torch.compile the RK4 period (fast after a ~15 s warm-up per shape)
 dtype: float32
-action_delay: 0            # steps between the policy's action and the amplifier
+action_delay: 0            # whole steps between the policy's action and the amplifier
+latency: [0.0, 0.0]        # s, per episode, whole substeps up to one period (see sim2real.yaml)
 reset:                     # seed's localResetFcn: uniform ranges (rad, rad/s)
   arm_angle: [-0.7853981634, 0.7853981634]
   pendulum_angle: [2.3561944902, 3.9269908170]

@@ -27,7 +27,7 @@ def make_base_env(cfg: DictConfig, batch_size: Sequence[int] = (), seed: int | N
     plant = plant_from_mapping(to_mapping(cfg.plant), source=f"conf/plant/{plant_name}.yaml")
     reward = build_dataclass(RewardWeights, cfg.reward, "reward")
     env_cfg = to_mapping(cfg.env)
-    known = {*_SCALAR_OPTIONS, "dtype", "reset", "sensors", "randomization"}
+    known = {*_SCALAR_OPTIONS, "dtype", "reset", "sensors", "randomization", "latency"}
     unknown = sorted(set(env_cfg) - known)
     if unknown:
         raise ConfigError(f"env: unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})")
@@ -44,6 +44,7 @@ def make_base_env(cfg: DictConfig, batch_size: Sequence[int] = (), seed: int | N
             randomization=build_dataclass(DomainRandomization, env_cfg.get("randomization", {}), "env.randomization"),
             dtype=_DTYPES[dtype_name],
             seed=seed,
+            latency=tuple(env_cfg.get("latency", (0.0, 0.0))),
             **{key: env_cfg[key] for key in _SCALAR_OPTIONS if key in env_cfg},
         )
     except (TypeError, ValueError) as error:

@@ -9,7 +9,15 @@ Keys (each with the env's batch dims in front):
 - `step_count` [1]: steps since reset;
 - `action` [1] in [-1, 1] (values outside are clipped); motor voltage = action * max_voltage;
 - `sensor_angles`, `sensor_velocities` [2]: the velocity estimator's memory (non-ideal sensors only);
-- `action_queue` [delay]: actions waiting to be applied (action delay only).
+- `action_queue` [delay]: actions waiting to be applied (action delay only);
+- `applied_action` [1]: the action the amplifier applied at the end of the last period (latency only);
+- `privileged` [PRIVILEGED_DIM]: what a critic may know and the actor may not (asymmetric actor-critic):
+  the true state as [sin theta, cos theta, dtheta, sin phi, cos phi, dphi, current] [7], the episode's
+  parameters as physical / nominal - 1 [len(PHYSICAL_KEYS)], and its latency as a fraction of the period [1].
+
+Latency: the voltage computed from the measurement at t_k reaches the motor `latency` seconds later
+(whole RK4 substeps, drawn per episode from `latency` = (low, high)); until then the previous period's
+voltage is held. A whole-step `action_delay` comes on top of it.
 
 An episode is truncated after `episode_time / period` steps and terminated when
 the arm leaves its hardware travel +-arm.limit.
@@ -25,7 +33,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from rip_torchrl.plant.dynamics import Coefficients, coefficients_from_physical, physical_vector
+from rip_torchrl.plant.dynamics import PHYSICAL_KEYS, Coefficients, coefficients_from_physical, physical_vector
 from rip_torchrl.plant.params import PlantParams
 from rip_torchrl.plant.sensors import SensorModel
 from rip_torchrl.plant.simulator import MotorModel, Simulator
@@ -34,6 +42,7 @@ from rip_torchrl.task.reset import ResetDistribution
 from rip_torchrl.task.reward import RewardWeights, SwingUpReward
 
 MEASURED_KEYS = ("arm_angle", "pendulum_angle", "arm_velocity", "pendulum_velocity")
+PRIVILEGED_DIM = 7 + len(PHYSICAL_KEYS) + 1
 
 
 class RotaryPendulumEnv(EnvBase):
@@ -49,6 +58,8 @@ class RotaryPendulumEnv(EnvBase):
         reset: initial-state distribution (default: the seed's).
         sensors: measurement model (default: ideal).
         action_delay: the action is applied this many steps late (0 = none).
+        latency: (low, high) s, at most one period: each episode's measurement-to-actuation latency is
+            drawn uniformly from the whole substeps in this range (default: none).
         randomization: per-episode parameter randomization (default: off).
         dtype: float32 or float64 for state and observations.
         seed: seed of the env's own `torch.Generator`.
@@ -70,6 +81,7 @@ class RotaryPendulumEnv(EnvBase):
         reset: ResetDistribution | None = None,
         sensors: SensorModel | None = None,
         action_delay: int = 0,
+        latency: Sequence[float] = (0.0, 0.0),
         randomization: DomainRandomization | None = None,
         dtype: torch.dtype = torch.float32,
         seed: int | None = None,
@@ -84,6 +96,7 @@ class RotaryPendulumEnv(EnvBase):
             raise ValueError(f"episode_time = {episode_time} s is not a whole number of periods of {period} s")
         self.plant = plant
         self.simulator = Simulator(plant, period=period, substeps=substeps, motor_model=motor_model)
+        self.latency_substeps = self._latency_range(latency, period, self.simulator.substep)
         self.reward_function = SwingUpReward(reward)
         self.reset_distribution = reset or ResetDistribution()
         self.sensors = sensors or SensorModel()
@@ -94,6 +107,8 @@ class RotaryPendulumEnv(EnvBase):
         self.state_dtype = dtype
         self._nominal_physical = physical_vector(plant, dtype=torch.float64)
         self._coefficients = self._lump(self._nominal_physical.expand(*self.batch_size, -1))
+        self._parameter_offsets = torch.zeros(*self.batch_size, len(PHYSICAL_KEYS), dtype=dtype)
+        self._latency = torch.full(tuple(self.batch_size), self.latency_substeps[0], dtype=torch.int64)
         self._generator = torch.Generator()
         self.compile_dynamics = compile_dynamics
         # One fused kernel for plant, termination and reward: the env step's
@@ -105,6 +120,22 @@ class RotaryPendulumEnv(EnvBase):
         )
         self._make_specs()
         self.set_seed(0 if seed is None else seed)
+
+    @staticmethod
+    def _latency_range(latency: Sequence[float], period: float, substep: float) -> tuple[int, int]:
+        low, high = (float(value) for value in latency)
+        if not (math.isfinite(low) and math.isfinite(high) and 0.0 <= low <= high <= period * (1 + 1e-9)):
+            raise ValueError(f"latency = [{low}, {high}] s: need 0 <= low <= high <= the period {period} s")
+        return round(low / substep), round(high / substep)
+
+    @property
+    def has_latency(self) -> bool:
+        return self.latency_substeps[1] > 0
+
+    @property
+    def latency_per_episode(self) -> torch.Tensor:
+        """Each env row's current latency in RK4 substeps (drawn at reset), int64 [*batch]."""
+        return self._latency
 
     # ---------------------------------------------------------------- specs
     def _make_specs(self) -> None:
@@ -122,6 +153,9 @@ class RotaryPendulumEnv(EnvBase):
             observation["sensor_velocities"] = Unbounded((*shape, 2), dtype=dtype)
         if self.action_delay:
             observation["action_queue"] = Bounded(-1.0, 1.0, (*shape, self.action_delay), dtype=dtype)
+        if self.has_latency:
+            observation["applied_action"] = Bounded(-1.0, 1.0, (*shape, 1), dtype=dtype)
+        observation["privileged"] = Unbounded((*shape, PRIVILEGED_DIM), dtype=dtype)
         self.observation_spec = Composite(observation, shape=shape)
         self.action_spec = Bounded(-1.0, 1.0, (*shape, 1), dtype=dtype)
         self.reward_spec = Unbounded((*shape, 1), dtype=dtype)
@@ -157,7 +191,14 @@ class RotaryPendulumEnv(EnvBase):
         if self.randomization.enabled:
             physical = self.randomization.sample(self._nominal_physical, torch.Size([count]), self._generator)
             self._reset_coefficients(physical, mask)
+            offsets = (physical / self._nominal_physical - 1.0).to(self.state_dtype)
+            self._parameter_offsets = self._merged(self._parameter_offsets, offsets, mask)
+        low, high = self.latency_substeps
+        if high > low:
+            latency = torch.randint(low, high + 1, (count,), generator=self._generator)
+            self._latency = self._merged(self._latency, latency, mask)
         fresh = TensorDict(self._initial_outputs(fresh_state), batch_size=[count])
+        fresh["privileged"] = self._privileged(fresh_state, mask)
         if mask is None:
             return fresh.reshape(shape)
         out = TensorDict(
@@ -167,17 +208,32 @@ class RotaryPendulumEnv(EnvBase):
         out[mask] = fresh
         return out
 
+    def _merged(self, current: torch.Tensor, fresh: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        """`current` [*batch, ...] with the reset rows (`mask`, all if None) replaced by `fresh` [count, ...]."""
+        if mask is None:
+            return fresh.reshape((*self.batch_size, *fresh.shape[1:]))
+        current = current.clone()
+        current[mask] = fresh
+        return current
+
     def _reset_coefficients(self, physical: torch.Tensor, mask: torch.Tensor | None) -> None:
         fresh = self._lump(physical)
-        if mask is None:
-            self._coefficients = Coefficients(*(value.reshape(self.batch_size) for value in fresh))
-            return
-        merged = []
-        for current, new in zip(self._coefficients, fresh, strict=True):
-            current = current.clone()
-            current[mask] = new
-            merged.append(current)
-        self._coefficients = Coefficients(*merged)
+        self._coefficients = Coefficients(
+            *(self._merged(current, new, mask) for current, new in zip(self._coefficients, fresh, strict=True))
+        )
+
+    def _privileged(self, state: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """`privileged` for states [..., 5] of every env row (or of the reset rows `mask`)."""
+        offsets, latency = self._parameter_offsets, self._latency
+        if mask is not None:
+            offsets, latency = offsets[mask], latency[mask]
+        elif state.dim() == 2 and len(self.batch_size) != 1:  # a full reset's flat batch of states
+            offsets, latency = offsets.reshape(-1, len(PHYSICAL_KEYS)), latency.reshape(-1)
+        offsets = offsets.expand(*state.shape[:-1], -1)
+        latency = (latency.to(state.dtype) / self.simulator.substeps).expand(state.shape[:-1]).unsqueeze(-1)
+        theta, phi, dtheta, dphi, current = state.unsqueeze(-1).unbind(-2)
+        true_state = (theta.sin(), theta.cos(), dtheta, phi.sin(), phi.cos(), dphi, current)
+        return torch.cat((*true_state, offsets, latency), dim=-1)
 
     def _initial_outputs(self, state: torch.Tensor) -> dict[str, torch.Tensor]:
         """Outputs at reset for a flat batch of initial states [n, 5]."""
@@ -199,6 +255,8 @@ class RotaryPendulumEnv(EnvBase):
         outputs.update(self._measured(angles, velocities))
         if self.action_delay:
             outputs["action_queue"] = torch.zeros(n, self.action_delay, dtype=dtype)
+        if self.has_latency:
+            outputs["applied_action"] = zeros
         return outputs
 
     @staticmethod
@@ -218,10 +276,14 @@ class RotaryPendulumEnv(EnvBase):
         action: torch.Tensor,
         previous_action: torch.Tensor,
         k: Coefficients,
+        held_action: torch.Tensor | None,
+        held_substeps: torch.Tensor | None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        """(next state, voltage, terminated, reward) for one period."""
+        """(next state, voltage, terminated, reward) for one period; `held_action` applies for the
+        first `held_substeps` substeps (latency)."""
         voltage = applied_action * k.max_voltage.unsqueeze(-1)
-        next_state = self.simulator.step(state, voltage.squeeze(-1), k)
+        held_voltage = None if held_action is None else (held_action * k.max_voltage.unsqueeze(-1)).squeeze(-1)
+        next_state = self.simulator.step(state, voltage.squeeze(-1), k, held_voltage, held_substeps)
         terminated = next_state[..., 0:1].abs() > self.plant.arm.limit
         reward = self.reward_function(next_state, action, previous_action, terminated)
         return next_state, voltage, terminated, reward
@@ -241,8 +303,12 @@ class RotaryPendulumEnv(EnvBase):
             out["action_queue"] = torch.cat((queue[..., 1:], action), dim=-1)
         else:
             applied = action
+        held_action, held_substeps = None, None
+        if self.has_latency:
+            held_action, held_substeps = tensordict["applied_action"], self._latency
+            out["applied_action"] = applied
         next_state, voltage, terminated, reward = self._transition(
-            state, applied, action, tensordict["previous_action"], self._coefficients
+            state, applied, action, tensordict["previous_action"], self._coefficients, held_action, held_substeps
         )
         if self.sensors.ideal:
             angles, velocities = next_state[..., 0:2], next_state[..., 2:4]
@@ -264,6 +330,7 @@ class RotaryPendulumEnv(EnvBase):
             terminated=terminated,
             truncated=truncated,
             done=terminated | truncated,
+            privileged=self._privileged(next_state),
             **self._measured(angles, velocities),
         )
         return TensorDict(out, batch_size=self.batch_size)

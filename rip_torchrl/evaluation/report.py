@@ -26,6 +26,12 @@ LABELS: dict[str, str] = {
     "max_abs_arm_angle": "max |theta|",
     "rms_voltage": "RMS voltage",
     "chattering": "chattering mean |dV|",
+    "steady_pendulum_rmse": "steady pendulum RMSE",
+    "steady_arm_rmse": "steady arm RMSE",
+    "steady_arm_offset": "steady arm offset |mean|",
+    "steady_voltage_std": "steady voltage std",
+    "limit_cycle_amplitude": "limit-cycle amplitude",
+    "limit_cycle_frequency": "limit-cycle frequency",
 }
 RATES: dict[str, str] = {
     "success": "success rate",
@@ -40,7 +46,8 @@ def _number(value: float) -> str:
 
 
 def format_table(summary: dict[str, dict[str, float]], title: str) -> str:
-    """Rows: Table III metrics then effort; columns: paper, our median, our worst, episodes counted."""
+    """Rows: Table III metrics, effort, then steady state (last 2 s); columns: paper, our median, our worst,
+    episodes counted."""
     lines = [title, f"{'metric':<34}{'paper':>10}{'median':>12}{'worst':>12}{'episodes':>10}"]
     for name, label in RATES.items():
         lines.append(f"{label:<34}{'':>10}{100 * summary[name]['rate']:>11.1f}%")

@@ -4,11 +4,15 @@ what `rip-eval` writes for a pure-simulation run, plus the raw trajectories:
 
     rip-hil --episodes 5 --seed 0 --precision q8 --out outputs/hil plant=seed_rip
     rip-hil --fault-demo                 # drive the arm past its limit: FAULT latched, 0 V
+    rip-hil --env sim2real --episodes 20 --precision q8   # the realistic model: parameters, latency per episode
+    rip-hil --env stress                 # +-20 % on every parameter, one step of action delay
 
 Output dir: `metrics.json` (Table III metrics, rip-eval's format), `trajectories.png`, `trajectories.npz`
 (states [N, T+1, 5], observations [N, T, 7] as the firmware computed them, actions, voltages, valid,
 terminated, period). Positional arguments are Hydra overrides of the plant/env config (on top of
-env=sim2real, whose encoders and velocity filter the firmware is built for).
+env=sim2real, whose encoders and velocity filter the firmware is built for). `--env nominal` (default)
+flies the nominal plant in lock-step; `--env sim2real` or `--env stress` draw each episode's parameters,
+latency and delay exactly as `rip-eval env=<the same>` does for the same seed.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ import numpy as np
 import torch
 from hydra.errors import HydraException
 
-from rip_torchrl.config import ConfigError
+from rip_torchrl.config import ConfigError, compose_config
 from rip_torchrl.envs.factory import make_base_env
 from rip_torchrl.evaluation.files import atomic_path, write_json
 from rip_torchrl.evaluation.metrics import aggregate
@@ -31,7 +35,7 @@ from rip_torchrl.evaluation.rollout import Trajectories
 from rip_torchrl.hil.build import PRECISIONS, BuildError, build_image
 from rip_torchrl.hil.constants import FirmwareConstants, firmware_config
 from rip_torchrl.hil.link import LinkError
-from rip_torchrl.hil.loop import HilError, HilSession, check_firmware, trajectories
+from rip_torchrl.hil.loop import HilError, HilSession, check_firmware, seeded_conditions, trajectories
 from rip_torchrl.hil.protocol import Fault, State
 from rip_torchrl.hil.qemu import QemuFirmware
 from rip_torchrl.plant.params import PlantConfigError
@@ -91,11 +95,19 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--elf", type=Path, default=None, help="a prebuilt QEMU image instead of building one")
     parser.add_argument("--out", type=Path, default=Path("outputs/hil"), help="output directory")
     parser.add_argument("--fault-demo", action="store_true", help="show the arm-limit fault path and exit")
+    parser.add_argument(
+        "--env",
+        choices=("nominal", "sim2real", "stress"),
+        default="nominal",
+        help="the plant the firmware flies: nominal lock-step, or an env preset's per-episode conditions",
+    )
     parser.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. plant=qube_servo2")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     try:
         cfg = firmware_config(args.overrides)
+        if args.env != "nominal":
+            cfg = compose_config([f"env={args.env}", *args.overrides])
         constants = FirmwareConstants.from_config(cfg)
         elf = args.elf or build_image("qemu", args.precision, args.policy_dir, args.overrides)
         env = make_base_env(cfg, seed=args.seed)
@@ -107,15 +119,18 @@ def main(argv: Sequence[str] | None = None) -> None:
                 return
             steps = args.steps or env.max_steps
             episodes = []
-            for index, state in enumerate(seeded_resets(cfg, args.episodes, args.seed)):
-                episodes.append(session.run_episode(state, steps=steps))
+            initial, conditions = seeded_conditions(make_base_env(cfg, batch_size=(args.episodes,), seed=args.seed))
+            for index, (state, condition) in enumerate(zip(initial, conditions, strict=True)):
+                episodes.append(session.run_episode(state, steps=steps, conditions=condition))
                 print(f"episode {index}: {episodes[-1].steps} steps, faults {[f.faults for f in episodes[-1].faults]}")
             counters = firmware.link.counters
         trajectory = trajectories(episodes, env.period, steps)
         per_episode = trajectory.metrics()
-        title = f"rip-hil: {elf.name} ({args.precision}) in QEMU on {env.plant.name}, {args.episodes} episodes"
+        title = (
+            f"rip-hil: {elf.name} ({args.precision}) in QEMU on {env.plant.name} ({args.env}), {args.episodes} episodes"
+        )
         print(format_table(aggregate(per_episode), title))
-        header = {"policy": f"firmware-{args.precision}", "path": str(elf), "plant": env.plant.name,
+        header = {"policy": f"firmware-{args.precision}", "path": str(elf), "plant": env.plant.name, "env": args.env,
                   "episodes": args.episodes, "seed": args.seed, "period": env.period,
                   "link": {"frames_ok": counters.frames_ok, "dropped": counters.dropped}}  # fmt: skip
         write_json(args.out / "metrics.json", metrics_payload(per_episode, trajectory.states[:, 0], header))

@@ -23,11 +23,17 @@ from rip_torchrl.evaluation.files import write_text
 from rip_torchrl.plant.params import plant_from_mapping
 from rip_torchrl.plant.sensors import SensorModel
 
-# The firmware quantizes angles like a real encoder; the default env's ideal sensors have no counts, so the
-# firmware config takes the sim2real sensors (2048 counts, 50 Hz velocity filter). Hardware-in-the-loop runs
-# in lock-step (the action applies in the period it was computed for) on the nominal plant, so the sim2real
-# action delay and parameter randomization are off; the pure-simulation comparison uses the same config.
-DEFAULT_OVERRIDES = ("env=sim2real", "env.action_delay=0", "env.randomization.relative_range=0.0")
+# The firmware quantizes angles like a real encoder: it is built for the sensors of env=sim2real, the env
+# rip-train trains on (2048 counts, 50 Hz velocity filter). This config's plant is the nominal one in
+# lock-step (the action applies in the period it was computed for, no latency): rip-hil's default, and the
+# pure-simulation comparison. `rip-hil --env sim2real|stress` flies the per-episode conditions instead.
+DEFAULT_OVERRIDES = (
+    "env=sim2real",
+    "env.action_delay=0",
+    "env.latency=[0.0,0.0]",
+    "env.randomization.relative_range=0.0",
+    "~env.randomization.per_parameter",
+)
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,9 @@
 
 Each control period the host measures the simulated plant like the env's sensor model does (encoder counts,
 optional noise), sends the counts in a SENSOR frame, waits for the firmware's ACTION frame, and integrates
-the plant over one period with the voltage the firmware applied. The firmware computes the observation,
+the plant over one period with the voltage the firmware applied. Each episode may fly its own plant
+parameters, latency and action delay (`EpisodeConditions`, drawn by the env exactly as `rip-eval` draws
+them), so the realistic model and the stress test run through the firmware too. The firmware computes the observation,
 velocity estimate, policy and safety logic itself; the host only stands in for the motor and the encoders.
 Trajectories are recorded in `rip_torchrl.evaluation.rollout.Trajectories`, so `rip-eval`'s metrics apply.
 """
@@ -31,12 +33,37 @@ from rip_torchrl.hil.protocol import (
     State,
     Telemetry,
 )
+from rip_torchrl.plant.dynamics import Coefficients
 
 REPLY_TIMEOUT = 10.0  # s of wall clock per step: only a guard against a dead firmware, never a measurement
 
 
 class HilError(RuntimeError):
     """The firmware does not match the host's config, or refused a command."""
+
+
+@dataclass(frozen=True)
+class EpisodeConditions:
+    """The plant one episode flies: lumped coefficients (scalar tensors), the latency in RK4 substeps
+    (the previous voltage holds that long into each period) and the whole-step action delay."""
+
+    coefficients: Coefficients
+    latency_substeps: int = 0
+    action_delay: int = 0
+
+
+def seeded_conditions(env: RotaryPendulumEnv) -> tuple[Tensor, list[EpisodeConditions]]:
+    """The initial states [N, 5] and per-episode conditions of the batched `env` ([N]) after its reset,
+    which it draws from its seed: the same episodes `rip-eval` runs on that env config and seed."""
+    initial = env.reset()["state"]
+    latency = env.latency_per_episode
+    conditions = [
+        EpisodeConditions(
+            Coefficients(*(value[row] for value in env.coefficients)), int(latency[row]), env.action_delay
+        )
+        for row in range(initial.shape[0])
+    ]
+    return initial, conditions
 
 
 @dataclass
@@ -78,11 +105,6 @@ class HilSession:
             raise ValueError(f"HilSession: env batch_size must be (), got {tuple(env.batch_size)}")
         if env.sensors.counts_per_revolution == 0:
             raise HilError("the env has ideal sensors; the firmware reads encoder counts (use env=sim2real)")
-        if env.action_delay or env.randomization.enabled:
-            raise HilError(
-                f"env.action_delay = {env.action_delay}, env.randomization enabled = {env.randomization.enabled}: "
-                "HIL runs the nominal plant in lock-step; set env.action_delay=0 env.randomization.relative_range=0"
-            )
         period_us = round(env.period * 1e6)
         if (ready.counts_per_revolution, ready.period_us) != (env.sensors.counts_per_revolution, period_us):
             raise HilError(
@@ -138,13 +160,22 @@ class HilSession:
         steps: int | None = None,
         stop_on_termination: bool = True,
         voltage_override: Callable[[int, Tensor], float | None] | None = None,
+        conditions: EpisodeConditions | None = None,
     ) -> HilEpisode:
         """Reset and arm the firmware, then run `steps` (default: the env's episode length) periods from
-        `initial_state` [5]. The episode ends when the arm leaves its travel, as in the env, unless
-        `stop_on_termination` is False. `voltage_override(step, state)` may replace the firmware's voltage
-        (a disturbance that drives the arm past its limit, for the safety path)."""
+        `initial_state` [5] on `conditions` (default: the env's nominal plant, no latency or delay). The
+        episode ends when the arm leaves its travel, as in the env, unless `stop_on_termination` is False.
+        `voltage_override(step, state)` may replace the firmware's voltage (a disturbance that drives the
+        arm past its limit, for the safety path). `voltages` records what the firmware commanded."""
         env = self.env
         steps = env.max_steps if steps is None else steps
+        if conditions is None:
+            conditions = EpisodeConditions(Coefficients(*(value.reshape(()) for value in env.coefficients)))
+        held_substeps = torch.tensor(conditions.latency_substeps)
+        # The firmware sets a duty cycle for the nominal supply; the motor sees it on this episode's supply.
+        supply_ratio = float(conditions.coefficients.max_voltage) / env.plant.motor.max_voltage
+        # The voltages on their way to the motor: the head is the one applied this period.
+        queue = [0.0] * (conditions.action_delay + 1)
         self._expect(self.link.command(Command.RESET), "RESET")
         self._expect(self.link.command(Command.ARM), "ARM")
         state = initial_state.to(env.state_dtype).clone()
@@ -157,7 +188,11 @@ class HilSession:
             voltage = action.voltage
             if voltage_override is not None and (override := voltage_override(step, state)) is not None:
                 voltage = override
-            state = env.simulator.step(state, torch.tensor(voltage, dtype=env.state_dtype), env.coefficients)
+            held = torch.tensor(queue[0], dtype=env.state_dtype)
+            queue = [*queue[1:], voltage * supply_ratio]
+            state = env.simulator.step(
+                state, torch.tensor(queue[0], dtype=env.state_dtype), conditions.coefficients, held, held_substeps
+            )
             states.append(state)
             actions.append(action.action)
             voltages.append(voltage)

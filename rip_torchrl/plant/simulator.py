@@ -32,12 +32,28 @@ _RK4_STABILITY_LIMIT = 2.785
 
 
 def rk4_advance(
-    state: Tensor, voltage: Tensor, k: Coefficients, period: float, substeps: int, quasi_static: bool
+    state: Tensor,
+    voltage: Tensor,
+    k: Coefficients,
+    period: float,
+    substeps: int,
+    quasi_static: bool,
+    held_voltage: Tensor | None = None,
+    held_substeps: Tensor | None = None,
 ) -> Tensor:
-    """State after `period` seconds of constant `voltage` (V, saturated here), in `substeps` RK4 steps."""
-    voltage = saturate_voltage(voltage, k)
+    """State after `period` seconds of `voltage` (V, saturated here), in `substeps` RK4 steps.
+
+    With `held_voltage` and `held_substeps` ([...], int) the first `held_substeps` substeps still apply
+    `held_voltage` (the previous period's): a measurement-to-actuation latency of that many substeps.
+    """
+    new_voltage = saturate_voltage(voltage, k)
+    if held_voltage is not None:
+        held_voltage = saturate_voltage(held_voltage, k)
     h = period / substeps
-    for _ in range(substeps):
+    for substep in range(substeps):
+        voltage = (
+            new_voltage if held_voltage is None else torch.where(substep < held_substeps, held_voltage, new_voltage)
+        )
         k1 = state_derivative(state, voltage, k, quasi_static)
         k2 = state_derivative(state + (0.5 * h) * k1, voltage, k, quasi_static)
         k3 = state_derivative(state + (0.5 * h) * k2, voltage, k, quasi_static)
@@ -96,6 +112,21 @@ class Simulator:
     def quasi_static(self) -> bool:
         return self.motor_model == "quasi_static"
 
-    def step(self, state: Tensor, voltage: Tensor, k: Coefficients) -> Tensor:
-        """State [..., 5] after one period of `voltage` [...] (V) with coefficients `k`."""
-        return self._advance(state, voltage, k, self.period, self.substeps, self.quasi_static)
+    @property
+    def substep(self) -> float:
+        """One RK4 step (s): the resolution of a latency."""
+        return self.period / self.substeps
+
+    def step(
+        self,
+        state: Tensor,
+        voltage: Tensor,
+        k: Coefficients,
+        held_voltage: Tensor | None = None,
+        held_substeps: Tensor | None = None,
+    ) -> Tensor:
+        """State [..., 5] after one period of `voltage` [...] (V) with coefficients `k`; with
+        `held_voltage` [...] (V) applied for the first `held_substeps` [...] substeps (a latency)."""
+        return self._advance(
+            state, voltage, k, self.period, self.substeps, self.quasi_static, held_voltage, held_substeps
+        )

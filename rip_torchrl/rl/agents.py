@@ -27,6 +27,7 @@ from torchrl.modules import (
 )
 from torchrl.objectives import DDPGLoss, LossModule, SACLoss, TD3Loss, ValueEstimators
 
+from rip_torchrl.envs.rotary_pendulum import PRIVILEGED_DIM
 from rip_torchrl.envs.transforms import OBSERVATION_DIM
 from rip_torchrl.rl.averaging import check_average_tau
 from rip_torchrl.rl.soft_update import FusedSoftUpdate
@@ -61,6 +62,10 @@ class AlgoConfig:
     # The evaluated and shipped actor is a Polyak average of the trained one (rl/averaging.py); 1.0 is
     # the trained actor itself, which is what runs started before this key existed resume with.
     actor_average_tau: float = 1.0
+    # Asymmetric actor-critic: the critics also read the env's `privileged` key (true state with the
+    # current, the episode's parameters and latency); the actor, which is exported, sees only the
+    # observation. Off for runs started before the key existed.
+    critic_privileged: bool = False
 
     def __post_init__(self) -> None:
         if self.name not in ALGORITHMS:
@@ -124,16 +129,22 @@ def make_actor(algo: AlgoConfig, action_spec: TensorSpec) -> TensorDictModule:
     )
 
 
+def critic_in_keys(algo: AlgoConfig) -> list[str]:
+    """What the critics read: with `algo.critic_privileged` also the env's `privileged` key."""
+    return ["observation", "privileged", "action"] if algo.critic_privileged else ["observation", "action"]
+
+
 def make_critic(algo: AlgoConfig) -> ValueOperator:
-    """Q(observation, action) -> `state_action_value`.
+    """Q(observation[, privileged], action) -> `state_action_value` (torchrl's MLP concatenates its inputs).
 
     LayerNorm (`algo.critic_layer_norm`) keeps the critics' features at unit scale while the
     bootstrapped targets move; without it the deterministic evaluation swung between 1 % and
     96 % from one 5k-frame evaluation to the next and reached 100 % on 1 of 5 seeds within
     150k frames (BENCHMARKS.md).
     """
-    trunk = _trunk(OBSERVATION_DIM + 1, 1, algo.hidden_sizes, layer_norm=algo.critic_layer_norm)
-    return ValueOperator(trunk, in_keys=["observation", "action"])
+    in_features = OBSERVATION_DIM + 1 + (PRIVILEGED_DIM if algo.critic_privileged else 0)
+    trunk = _trunk(in_features, 1, algo.hidden_sizes, layer_norm=algo.critic_layer_norm)
+    return ValueOperator(trunk, in_keys=critic_in_keys(algo))
 
 
 def make_exploration_policy(algo: AlgoConfig, actor: TensorDictModule, action_spec: TensorSpec) -> TensorDictModule:
@@ -168,6 +179,7 @@ def make_loss(algo: AlgoConfig, actor: TensorDictModule, critic: ValueOperator, 
     The loss keys are `loss_actor` and `loss_critic_keys(algo)`.
     """
     loss: LossModule
+    actor = _actor_for_loss(algo, actor)
     if algo.name == "td3":
         loss = TD3Loss(
             actor,
@@ -187,6 +199,16 @@ def make_loss(algo: AlgoConfig, actor: TensorDictModule, critic: ValueOperator, 
         loss.target_entropy  # noqa: B018
     loss.make_value_estimator(ValueEstimators.TD0, gamma=algo.gamma)
     return loss, FusedSoftUpdate(loss, tau=algo.tau)
+
+
+def _actor_for_loss(algo: AlgoConfig, actor: TensorDictModule) -> TensorDictModule:
+    """The actor as the loss sees it. TorchRL's losses build the next state's critic input from the
+    actor's in_keys and outputs only, so with `algo.critic_privileged` the actor passes `privileged`
+    through unchanged (no parameters; the exported actor is `actor` itself and never reads it)."""
+    if not algo.critic_privileged:
+        return actor
+    passthrough = TensorDictModule(nn.Identity(), in_keys=["privileged"], out_keys=["privileged"])
+    return TensorDictSequential(actor, passthrough)
 
 
 def critic_loss_keys(algo: AlgoConfig) -> tuple[str, ...]:

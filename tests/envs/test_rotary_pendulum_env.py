@@ -8,13 +8,20 @@ from torchrl.envs import check_env_specs
 
 from rip_torchrl.config import compose_config
 from rip_torchrl.envs.factory import make_base_env, make_env
+from rip_torchrl.envs.rotary_pendulum import PRIVILEGED_DIM
 from rip_torchrl.envs.transforms import OBSERVATION_KEYS
+from rip_torchrl.plant.dynamics import PHYSICAL_KEYS
+from rip_torchrl.plant.simulator import rk4_advance
 
 SIM2REAL = ["env=sim2real", "env.sensors.angle_noise_std=0.001"]
 
 
 def _env(overrides=(), batch_size=(), seed=0, transformed=True):
-    cfg = compose_config(list(overrides))
+    """The env from `overrides` on top of env=default (the seed's ideal, nominal env) unless they pick one."""
+    overrides = list(overrides)
+    if not any(override.startswith("env=") for override in overrides):
+        overrides.insert(0, "env=default")
+    cfg = compose_config(overrides)
     return (make_env if transformed else make_base_env)(cfg, batch_size=batch_size, seed=seed)
 
 
@@ -186,3 +193,64 @@ def test_compiled_step_matches_the_eager_step():
     gap = (compiled - eager).abs().max().item()
     print(f"compiled vs eager env: max state gap {gap:.1e} over 200 steps")
     torch.testing.assert_close(compiled, eager, rtol=1e-4, atol=1e-4)
+
+
+def _voltage_steps(env, actions):
+    td = env.reset()
+    states = []
+    for action in actions:
+        td["action"] = torch.tensor([[action]])
+        td = env.step(td)["next"]
+        states.append(td["state"])
+    return torch.cat(states)
+
+
+def test_a_latency_of_one_period_is_one_step_of_action_delay():
+    actions = (0.5, -0.3, 0.8, 0.1, -0.6)
+    period = ["env.latency=[0.005,0.005]"]
+    delayed = _voltage_steps(_env(["env.action_delay=1"], (1,), transformed=False), actions)
+    late = _voltage_steps(_env(period, (1,), transformed=False), actions)
+    torch.testing.assert_close(late, delayed, rtol=0, atol=1e-6)
+    on_time = _voltage_steps(_env(["env.latency=[0.0,0.0]"], (1,), transformed=False), actions)
+    assert (on_time - late).abs().max() > 1e-3
+
+
+def test_a_latency_holds_the_previous_voltage_for_its_substeps():
+    env = _env(["env.latency=[0.0025,0.0025]"], (1,), transformed=False)  # 2 of the 4 substeps
+    td = env.reset()
+    start = td["state"].clone()
+    td["action"] = torch.tensor([[0.5]])
+    reached = env.step(td)["next", "state"]
+    k, half = env.coefficients, env.period / 2
+    zero_volts = rk4_advance(start, torch.zeros(1), k, half, 2, env.simulator.quasi_static)
+    expected = rk4_advance(zero_volts, torch.full((1,), 12.0), k, half, 2, env.simulator.quasi_static)
+    torch.testing.assert_close(reached, expected)
+
+
+def test_each_episode_draws_its_latency_in_whole_substeps():
+    env = _env(["env.latency=[0.0,0.005]"], (256,), transformed=False)
+    privileged = env.reset()["privileged"]
+    latency = privileged[:, -1] * env.simulator.substeps
+    assert set(latency.round().tolist()) == {0.0, 1.0, 2.0, 3.0, 4.0}
+    torch.testing.assert_close(latency, latency.round())
+
+
+def test_a_latency_longer_than_a_period_is_a_clear_error():
+    with pytest.raises(ValueError, match=r"env: latency = \[0.0, 0.01\] s: need 0 <= low <= high <= the period"):
+        _env(["env.latency=[0.0,0.01]"])
+
+
+def test_privileged_holds_the_true_state_parameters_and_latency():
+    env = _env(["env=sim2real"], (32,), transformed=False)
+    td = env.rollout(3, break_when_any_done=False)
+    privileged, state = td["next", "privileged"][:, -1], td["next", "state"][:, -1]
+    assert privileged.shape == (32, PRIVILEGED_DIM)
+    theta, phi = state[:, 0], state[:, 1]
+    expected = torch.stack((theta.sin(), theta.cos(), state[:, 2], phi.sin(), phi.cos(), state[:, 3], state[:, 4]), -1)
+    torch.testing.assert_close(privileged[:, :7], expected)
+    nominal = make_base_env(compose_config(["env=default"]), batch_size=(1,)).coefficients
+    mass_offset = privileged[:, 7 + PHYSICAL_KEYS.index("pendulum.mass")]
+    torch.testing.assert_close(env.coefficients.coupling / nominal.coupling, (1 + mass_offset) * (
+        1 + privileged[:, 7 + PHYSICAL_KEYS.index("pendulum.com")]) * (
+        1 + privileged[:, 7 + PHYSICAL_KEYS.index("arm.length")]), rtol=1e-5, atol=1e-6)  # fmt: skip
+    assert privileged[:, 7 + PHYSICAL_KEYS.index("g")].abs().max() == 0  # g is known in the realistic model

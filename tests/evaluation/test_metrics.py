@@ -7,7 +7,16 @@ import math
 import pytest
 import torch
 
-from rip_torchrl.evaluation.metrics import aggregate, episode_metrics, swing_up_index, valid_from_done
+from rip_torchrl.evaluation.metrics import (
+    METRICS,
+    STEADY_STATE_METRICS,
+    aggregate,
+    episode_metrics,
+    steady_state_metrics,
+    swing_up_index,
+    valid_from_done,
+)
+from rip_torchrl.evaluation.report import LABELS, format_table
 
 PERIOD = 0.005  # s
 STEPS = 1000  # 5 s; states at k = 0..1000
@@ -144,7 +153,108 @@ def test_aggregate_median_worst_and_rates():
         per_episode[name] = torch.tensor([1.0, 3.0, math.nan, 2.0], dtype=torch.float64)
     for name in ("max_abs_arm_angle", "rms_voltage", "chattering"):
         per_episode[name] = torch.tensor([1.0, 2.0, 4.0, 3.0], dtype=torch.float64)
+    for name in STEADY_STATE_METRICS:  # NaN for the terminated episode
+        per_episode[name] = torch.tensor([0.5, 1.5, math.nan, 1.0], dtype=torch.float64)
     summary = aggregate(per_episode)
     assert summary["success"]["rate"] == 0.75
     assert summary["swing_up_time"] == {"median": 2.0, "worst": 3.0, "episodes": 3}
     assert summary["rms_voltage"] == {"median": 2.5, "worst": 4.0, "episodes": 4}
+    assert summary["steady_arm_rmse"] == {"median": 1.0, "worst": 1.5, "episodes": 3}
+    assert summary["limit_cycle_frequency"] == {"median": 1.0, "worst": 1.5, "episodes": 3}  # worst: the max
+
+
+# Steady state: the last 2 s (400 states / voltages) of the 5 s episodes.
+WINDOW = 400
+FREQUENCY = 5.0  # Hz: 10 whole periods in the window
+
+
+def balancing(first_part_scale: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
+    """States [1, 1001, 5] and voltages [1, 1000] whose last 2 s are theta = 0.1 + 0.05 sin(2 pi 5 t),
+    phi = 0.01 sin(2 pi 5 t) and V = 3 + 2 sin(2 pi 5 t); the first 3 s are a swing-up (scaled)."""
+    t = torch.arange(STEPS + 1, dtype=torch.float64) * PERIOD  # states at k Ts, voltages from k Ts
+    wave = torch.sin(2 * math.pi * FREQUENCY * t)
+    phi = first_part_scale * hanging_then_upright(100, upright_value=0.01)
+    arm = first_part_scale * 0.3 * torch.cos(7 * t)
+    voltage = first_part_scale * 6.0 * torch.sign(torch.sin(40 * t[:STEPS]))
+    phi[-WINDOW:] = 0.01 * wave[-WINDOW:]
+    arm[-WINDOW:] = 0.1 + 0.05 * wave[-WINDOW:]
+    voltage[-WINDOW:] = 3.0 + 2.0 * wave[STEPS - WINDOW : STEPS]
+    return trajectory(phi, arm), voltage.unsqueeze(0)
+
+
+def test_steady_state_of_a_limit_cycle():
+    states, voltages = balancing()
+    assert voltages.shape == (1, STEPS)
+    result = metrics(states, voltages)
+    assert result["steady_arm_rmse"] == pytest.approx(math.sqrt(0.1**2 + 0.05**2 / 2), rel=1e-3), result
+    assert result["steady_arm_offset"] == pytest.approx(0.1, rel=1e-3), result
+    assert result["steady_pendulum_rmse"] == pytest.approx(0.01 / math.sqrt(2), rel=1e-3), result
+    assert result["steady_voltage_std"] == pytest.approx(2 / math.sqrt(2), rel=1e-3), result
+    assert result["limit_cycle_amplitude"] == pytest.approx(2.0, rel=1e-3), result
+    assert result["limit_cycle_frequency"] == pytest.approx(FREQUENCY), result
+
+
+def test_steady_state_pendulum_angle_is_wrapped():
+    states, voltages = balancing()
+    states[0, :, 1] += 2 * math.pi
+    assert metrics(states, voltages)["steady_pendulum_rmse"] == pytest.approx(0.01 / math.sqrt(2), rel=1e-3)
+
+
+def test_the_first_three_seconds_do_not_affect_the_steady_state():
+    reference = metrics(*balancing())
+    changed = metrics(*balancing(first_part_scale=-3.0))
+    assert changed["swing_up_time"] != reference["swing_up_time"] or changed["rms_voltage"] != reference["rms_voltage"]
+    for name in STEADY_STATE_METRICS:
+        assert changed[name] == pytest.approx(reference[name], rel=1e-12, abs=1e-15), name
+
+
+def test_constant_voltage_has_no_spread_and_no_limit_cycle_frequency():
+    states, _ = balancing()
+    voltages = torch.full((1, STEPS), 4.5, dtype=torch.float64)
+    result = metrics(states, voltages)
+    assert result["steady_voltage_std"] == pytest.approx(0.0, abs=1e-12), result
+    assert result["limit_cycle_amplitude"] == pytest.approx(0.0, abs=1e-12), result
+    assert math.isnan(result["limit_cycle_frequency"]), result
+    assert result["steady_arm_offset"] == pytest.approx(0.1, rel=1e-3), result
+
+
+def test_a_terminated_episode_has_no_steady_state():
+    states, voltages = balancing()
+    done = torch.zeros(1, STEPS, dtype=torch.bool)
+    done[0, 700] = True  # ends inside the last 2 s
+    result = metrics(states, voltages, valid=valid_from_done(done), terminated=torch.tensor([True]))
+    assert result["terminated"], result
+    for name in STEADY_STATE_METRICS:
+        assert math.isnan(result[name]), (name, result)
+    # terminated on the very last step: every state is valid, still no steady state
+    last_step = metrics(states, voltages, terminated=torch.tensor([True]))
+    assert all(math.isnan(last_step[name]) for name in STEADY_STATE_METRICS), last_step
+
+
+def test_steady_state_is_batched_and_nan_for_an_episode_shorter_than_the_window():
+    states, voltages = balancing()
+    batch_states, batch_voltages = states.repeat(2, 1, 1), voltages.repeat(2, 1)
+    batch_voltages[1] = 0.0
+    result = episode_metrics(batch_states, batch_voltages, PERIOD)
+    assert result["limit_cycle_amplitude"].tolist() == pytest.approx([2.0, 0.0], abs=1e-9)
+    assert result["limit_cycle_frequency"][0].item() == pytest.approx(FREQUENCY)
+    assert math.isnan(result["limit_cycle_frequency"][1].item())
+    short = steady_state_metrics(states[:, -300:], voltages[:, -299:], PERIOD, torch.ones(1, 300, dtype=torch.bool))
+    assert set(short) == set(STEADY_STATE_METRICS)
+    assert all(math.isnan(value.item()) for value in short.values()), short
+
+
+def test_steady_state_window_is_a_keyword():
+    states, voltages = balancing()
+    # the last 1 s: still 5 whole periods of the same limit cycle
+    result = metrics(states, voltages, steady_state_time=1.0)
+    assert result["limit_cycle_frequency"] == pytest.approx(FREQUENCY), result
+    assert result["steady_arm_offset"] == pytest.approx(0.1, rel=1e-3), result
+
+
+def test_every_metric_has_a_label_and_a_table_row():
+    assert set(LABELS) == set(METRICS)
+    states, voltages = balancing()
+    table = format_table(aggregate(episode_metrics(states, voltages, PERIOD)), "title")
+    for name in METRICS:
+        assert LABELS[name] in table, name

@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 import torch
 
-from rip_torchrl.envs.factory import make_env
-from rip_torchrl.hil.constants import firmware_config
+from rip_torchrl.config import compose_config
+from rip_torchrl.envs.factory import make_base_env, make_env
+from rip_torchrl.hil.constants import FirmwareConstants, firmware_config
 from tests.firmware.conftest import run_harness
 
 STEPS = 1000
@@ -49,3 +50,12 @@ def test_firmware_observation_matches_the_env(firmware_builds, env_rollout, targ
     assert velocity_scale > 10.0, "the trajectory should move fast"
     assert angle_error <= 2e-6, f"sin/cos of the encoder angles differ by {angle_error}"
     assert velocity_error <= 1e-5 * velocity_scale, f"velocity estimates differ by {velocity_error} rad/s"
+
+
+def test_rip_train_measures_with_the_firmware_constants():
+    """Train as deployed: rip-train's default env reads the encoders and velocity filter the firmware is
+    generated from (one config, one header), not a second copy."""
+    training = compose_config()
+    firmware = FirmwareConstants.from_config(firmware_config())
+    assert make_base_env(training).sensors == firmware.sensors
+    assert FirmwareConstants.from_config(training).config_id == firmware.config_id

@@ -7,13 +7,14 @@ import numpy as np
 import pytest
 import torch
 
-from rip_torchrl.envs.factory import make_base_env
+from rip_torchrl.config import compose_config
+from rip_torchrl.envs.factory import make_base_env, make_env
 from rip_torchrl.evaluation.metrics import episode_metrics
 from rip_torchrl.export.runtime import CActor
 from rip_torchrl.hil.build import default_policy_dir
 from rip_torchrl.hil.constants import FirmwareConstants, firmware_config
 from rip_torchrl.hil.link import LinkError
-from rip_torchrl.hil.loop import HilError, HilSession, check_firmware, trajectories
+from rip_torchrl.hil.loop import HilError, HilSession, check_firmware, seeded_conditions, trajectories
 from rip_torchrl.hil.protocol import Board, Command, Fault, FaultReport, State
 from rip_torchrl.task.reset import ResetDistribution
 
@@ -130,3 +131,30 @@ def test_a_dead_firmware_is_reported_not_waited_for(qemu_image, plant_env):
         running.process.wait()
         with pytest.raises((LinkError, OSError)):
             HilSession(running.link, running.ready, plant_env)
+
+
+@pytest.mark.parametrize("preset", ["sim2real", "stress"])
+def test_per_episode_conditions_fly_through_the_firmware_as_in_the_env(firmware, preset):
+    """rip-hil --env sim2real|stress: each episode's parameters, latency and action delay are the ones the
+    env draws for that seed, and the firmware in the loop follows the same trajectory as the env stepped
+    with the exported C policy (until chaos separates them)."""
+    cfg = compose_config([f"env={preset}"])
+    batch = make_base_env(cfg, batch_size=(2,), seed=5)
+    initial, conditions = seeded_conditions(batch)
+    assert [c.action_delay for c in conditions] == [batch.action_delay] * 2
+    policy = CActor(default_policy_dir() / "rip_policy_f32.c")
+    env = make_env(cfg, batch_size=(2,), seed=5)
+
+    def act(td):
+        td["action"] = torch.from_numpy(policy(td["observation"].numpy())).clamp(-1, 1)
+        return td
+
+    with torch.no_grad():
+        rollout = env.rollout(60, act, break_when_any_done=False)
+    session = HilSession(firmware.link, firmware.ready, make_base_env(cfg, seed=5), seed=0)
+    for row in range(2):
+        episode = session.run_episode(initial[row], steps=60, conditions=conditions[row])
+        expected = rollout["next", "state"][row]
+        gap = (episode.states[1:] - expected).abs().max().item()
+        assert gap < 1e-3, f"{preset} episode {row}: HIL and env states differ by {gap}"
+    assert firmware.link.counters.dropped == 0

@@ -1,0 +1,41 @@
+"""The config presets: the paper's Table II (`+experiment=paper`) and the env conditions a policy is
+trained and judged under (`env=default` ideal, `env=sim2real` realistic, `env=stress`)."""
+
+from __future__ import annotations
+
+import pytest
+
+from rip_torchrl.config import compose_config
+from rip_torchrl.envs.factory import make_base_env
+from rip_torchrl.rl.settings import Settings
+
+
+def test_the_paper_preset_is_table_ii_on_the_seed_reward_scale():
+    cfg = compose_config(["+experiment=paper"])
+    settings = Settings.from_config(cfg)
+    assert (settings.optim.actor_lr, settings.optim.critic_lr) == (1e-4, 1e-3)
+    assert (settings.replay_buffer.batch_size, settings.replay_buffer.capacity) == (128, 1_000_000)
+    assert settings.collector.updates_per_frame == 1.0
+    assert settings.train.stop_return == 860.0 and settings.train.stop_success_rate > 1.0
+    assert cfg.reward.pendulum_angle == compose_config(["reward=seed_scale"]).reward.pendulum_angle
+    algo = settings.algo
+    assert algo.actor_average_tau == 1.0 and not algo.critic_layer_norm and not algo.critic_privileged
+    assert algo.smoothness_spatial_weight == algo.smoothness_temporal_weight == 0.0
+    assert settings.collector.upright_start_fraction == 0.0
+    env = make_base_env(cfg)
+    assert env.sensors.ideal and not env.randomization.enabled and not env.has_latency and env.action_delay == 0
+
+
+def test_rip_train_trains_on_the_realistic_model():
+    env = make_base_env(compose_config())
+    assert env.sensors.counts_per_revolution == 2048 and env.randomization.enabled and env.has_latency
+    ranges = env.randomization.per_parameter
+    assert "g" not in ranges and "motor.max_voltage" not in ranges  # known on a rig
+    assert ranges["arm.damping"] > ranges["motor.resistance"] > ranges["pendulum.mass"]
+
+
+@pytest.mark.parametrize(("preset", "delay", "ranges"), [("stress", 1, 0.2), ("default", 0, 0.0)])
+def test_stress_and_ideal_presets(preset, delay, ranges):
+    env = make_base_env(compose_config([f"env={preset}"]))
+    assert env.action_delay == delay and env.randomization.relative_range == ranges
+    assert env.sensors.ideal == (preset == "default") and not env.has_latency
