@@ -22,14 +22,19 @@ train: $(STAMP)
 # The shipped reference policy (INTERFACES.md): TD3 on the default config (plant=seed_rip) with seed 1,
 # trained into export/reference/training_run (its config, logs and actors are shipped, last.pt is not),
 # exported to export/reference/ (ONNX, int8, C, manifest with parity and closed-loop checks), then
-# evaluated by rip-eval. env.compile_dynamics only makes the env step faster.
+# evaluated by rip-eval under each condition of the goals (the README's table) and flown through the int8
+# firmware in QEMU on the realistic model. env.compile_dynamics only makes the env step faster.
 REFERENCE_RUN := export/reference/training_run
-reference: $(STAMP)
+reference: $(STAMP) toolchain
 	$(BIN)/rip-train seed=1 env.compile_dynamics=true hydra.run.dir=$(REFERENCE_RUN)
 	$(BIN)/rip-export checkpoint=$(REFERENCE_RUN) out=export/reference
 	$(BIN)/rip-eval policy=onnx path=export/reference/actor.onnx hydra.run.dir=export/reference/eval/onnx
 	$(BIN)/rip-eval policy=c path=export/reference/rip_policy_q8.c plots.animation=false \
 		hydra.run.dir=export/reference/eval/c_q8
+	$(BIN)/python benchmarks/conditions.py --policy onnx --path export/reference/actor.onnx \
+		--update export/reference/README.md
+	$(BIN)/rip-hil --env sim2real --episodes 20 --precision q8 --policy-dir export/reference \
+		--out export/reference/eval/hil_q8_sim2real
 
 lint: $(STAMP)
 	$(BIN)/ruff check rip_torchrl tests benchmarks

@@ -21,7 +21,7 @@ train:                     # Table II: max 1000 episodes, window 10, stop at a w
   stop_return: 450.0       # reward=balance (500 on reward=default, where it means what the seed's 860 means on
                            # reward=seed_scale; docs/reward.md). The classical baseline scores 477 on balance
   stop_success_rate: 1.0   # also stop once the deterministic actor succeeds on every evaluation episode
-  max_frames: 1000000      # a hard cap on environment steps
+  max_frames: 250000       # a hard cap on environment steps (the realistic model rarely reaches 100 % sooner)
   eval_every_frames: 10000
   eval_episodes: 100       # deterministic evaluation episodes (seeded resets), one batched env
   checkpoint_every_frames: 10000

@@ -1,0 +1,83 @@
+"""A policy under each condition of the deployable-policy goals, as one Markdown table of rip-eval's metrics.
+
+    python benchmarks/conditions.py --policy onnx --path export/reference/actor.onnx
+    python benchmarks/conditions.py --policy checkpoint --path <run dir> --update export/reference/README.md
+
+Each row is `rip-eval policy=<policy> path=<path> episodes=<N> <the condition's overrides>` (the same seeded
+resets, parameters and latencies), medians over the episodes where a metric is defined.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import torch
+
+from report import replace_block
+from rip_torchrl.envs.factory import make_env
+from rip_torchrl.evaluation.cli import EvalConfig, compose_eval_config
+from rip_torchrl.evaluation.metrics import aggregate
+from rip_torchrl.evaluation.policies import load_policy
+from rip_torchrl.evaluation.rollout import run_episodes
+
+CONDITIONS: dict[str, list[str]] = {
+    "ideal sensors, nominal plant": ["env=default"],
+    "the firmware's sensors (2048 counts, 50 Hz filter), nominal plant": [
+        "env=default",
+        "env.sensors.counts_per_revolution=2048",
+    ],
+    "realistic model (`env=sim2real`)": ["env=sim2real"],
+    "stress test (`env=stress`: +-20 %, 2048 counts, 1 step delay)": ["env=stress"],
+}
+COLUMNS = (
+    ("swing-up median (s)", "swing_up_time", "{:.3f}"),
+    ("steady pendulum RMSE (rad)", "steady_pendulum_rmse", "{:.2g}"),
+    ("steady arm RMSE (rad)", "steady_arm_rmse", "{:.3f}"),
+    ("steady voltage std (V)", "steady_voltage_std", "{:.2f}"),
+    ("arm / pendulum overshoot (%)", ("arm_overshoot", "pendulum_overshoot"), "{:.1f}"),
+)
+
+
+def condition_summary(policy: str, path: str, episodes: int, overrides: list[str]) -> dict:
+    """rip-eval's aggregates for one condition (no plots, nothing written)."""
+    cfg = compose_eval_config([f"policy={policy}", f"path={path}", f"episodes={episodes}", *overrides])
+    settings = EvalConfig.from_config(cfg)
+    torch.set_num_threads(settings.threads)
+    env = make_env(cfg, batch_size=[episodes], seed=settings.seed)
+    trajectories = run_episodes(env, load_policy(settings.policy, settings.path, env), settings.seed)
+    return aggregate(trajectories.metrics(settings.arm_travel))
+
+
+def _cell(summary: dict, key, template: str) -> str:
+    keys = key if isinstance(key, tuple) else (key,)
+    values = [summary[name]["median"] for name in keys]
+    return " / ".join("-" if math.isnan(value) else template.format(value) for value in values)
+
+
+def table(policy: str, path: str, episodes: int) -> list[str]:
+    header = ["condition", "success", *(label for label, _, _ in COLUMNS), "arm left its travel"]
+    rows = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for name, overrides in CONDITIONS.items():
+        summary = condition_summary(policy, path, episodes, overrides)
+        cells = [f"{100 * summary['success']['rate']:.0f} %", *(_cell(summary, key, fmt) for _, key, fmt in COLUMNS)]
+        rows.append("| " + " | ".join([name, *cells, f"{100 * summary['terminated']['rate']:.0f} %"]) + " |")
+        print(rows[-1], flush=True)
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--policy", default="onnx", help="rip-eval's policy kind: checkpoint | onnx | int8 | c")
+    parser.add_argument("--path", required=True)
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--update", type=Path, default=None, help="rewrite the table block in this Markdown file")
+    args = parser.parse_args()
+    rows = table(args.policy, args.path, args.episodes)
+    if args.update is not None:
+        replace_block(args.update, "conditions", rows)
+
+
+if __name__ == "__main__":
+    main()
