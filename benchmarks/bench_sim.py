@@ -48,7 +48,9 @@ def bench_dynamics(batch: int, steps: int, repeats: int) -> tuple[float, float, 
 
 
 def bench_env(batch: int, steps: int, repeats: int) -> tuple[float, float, float]:
-    env = make_env(compose_config(["env=default", "env.compile_dynamics=true"]), batch_size=(batch,) if batch > 1 else ())
+    env = make_env(
+        compose_config(["env=default", "env.compile_dynamics=true"]), batch_size=(batch,) if batch > 1 else ()
+    )
     td = env.reset()
     action = torch.full(env.action_spec.shape, 0.2)
 

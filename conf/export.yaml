@@ -29,12 +29,13 @@ export:
   arm_optimization: [-O3, -funroll-loops]  # arm-none-eabi-gcc flags for the flash/RAM report
   # The integer model (docs/export.md): input_bits=8 first_layer_weight_bits=8 activation_bits=8
   # rounding=nearest equalizations=[0] is the plain CMSIS-NN int8 scheme; the defaults keep the
-  # observation's dynamic range in the first layer and the hidden activations in int16 (TFLite's 16x8
-  # mode): the shipped actor measured p99 |int8 - float| 0.30 plain, 0.042 with int8 activations, 0.02 so.
-  input_bits: 12           # per-feature input codes (2..16)
-  first_layer_weight_bits: 16  # 8 or 16; every later layer has int8 weights
+  # observation's dynamic range in the first layer, the single high-gain output neuron in the last
+  # layer and the hidden activations in 16 bits (TFLite's 16x8 mode for the hidden layer): fresh actors
+  # measured p99 |int8 - float| 0.024..0.033 with 12-bit inputs and an int8 last layer, 0.009..0.011 so.
+  input_bits: 14           # per-feature input codes (2..16); 14 keeps 16-bit first-layer rows at full range in int32
+  first_layer_weight_bits: 16  # 8 or 16: the weights of the first AND the last layer; the hidden layers have int8 weights
   activation_bits: 16      # hidden ReLU activations: 8 (int8, CMSIS-NN s8) or 16 (int16, CMSIS-NN s16)
-  rounding: gptq           # nearest | gptq (error-compensating rounding on the calibration inputs)
+  rounding: gptq           # nearest | gptq (refit to the float pre-activations, then error-compensating rounding)
   equalizations: [0.0, 0.25, 0.5, 0.75, 1.0]  # hidden-range equalization exponents tried; the best is kept
 
 hydra:

@@ -205,7 +205,7 @@ def render_int8_source(model: QuantizedMLP, constants: PolicyConstants) -> str:
         _banner(
             constants,
             f"Int8 policy: per-feature {model.input_bits}-bit input codes, "
-            f"{model.layers[0].weight_bits}-bit first-layer weights, int8 weights after it,\n"
+            f"{'/'.join(str(layer.weight_bits) for layer in model.layers)}-bit weights (layer by layer),\n"
             f" * {model.activation_bits}-bit hidden activations, int32 multiplier + shift requantization "
             "(CMSIS-NN single rounding),\n"
             " * Q3.12 output through a Q15 tanh table. Bit-exact with rip_torchrl.export.quantize.QuantizedMLP.act.",
@@ -221,7 +221,8 @@ def render_int8_source(model: QuantizedMLP, constants: PolicyConstants) -> str:
         out_features, in_features = layer.weight.shape
         block = block_size(out_features)
         parts.append(
-            f"/* Layer {index}: {in_features} -> {out_features}; int8 weights [{out_features // block}][{in_features}]"
+            f"/* Layer {index}: {in_features} -> {out_features}; {layer.weight_bits}-bit weights "
+            f"[{out_features // block}][{in_features}]"
             f"[{block}] (blocks of {block} outputs,\n"
             f" * input-major); bias with the input zero point ({layer.input_zero_point}) folded in; "
             "real ratio = multiplier * 2^(shift - 31). */\n"

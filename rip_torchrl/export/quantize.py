@@ -6,12 +6,21 @@ The scheme, layer by layer (`docs/export.md` has the derivation and the measurem
   ``q_j = clamp(round_half_away(x_j * input_inv_scale_j), -Q, Q)`` with Q = 2^(input_bits - 1) - 1,
   the scale calibrated from the largest |x_j| seen in closed-loop rollouts and folded into the first
   layer's weight columns (velocities of tens of rad/s and sines of magnitude 1 share no common scale).
-- Weights: symmetric per output channel (zero point 0, range +-(2^(bits-1) - 1)): int8 for every
-  layer but the first, whose `first_layer_weight_bits` (16 by default) carry the observation's
-  wide dynamic range; biases int32 on the accumulator's scale ``input_scale * weight_scale[o]``.
-  The codes are rounded to nearest, or by GPTQ (``rounding="gptq"``): column by column, each rounding
-  error is compensated on the not yet rounded weights through the inverse Gram matrix of the layer's
-  calibration inputs, which minimizes the layer's output error on them.
+- Weights: symmetric per output channel (zero point 0, range +-(2^(bits-1) - 1)): int8 for the
+  hidden layers, `first_layer_weight_bits` (16 by default) for the first layer, which carries the
+  observation's wide dynamic range, and for the last one (`last_layer_weight_bits`, by default the
+  same): a single output neuron with a large gain, where int8 weights cost as much action error as
+  all the hidden ones. Biases int32 on the accumulator's scale ``input_scale * weight_scale[o]``.
+  A row's scale is ``max |w| / (2^(bits-1) - 1)`` unless the int32 accumulator could then overflow
+  for some input codes (16-bit weights behind 16-bit codes): the scale is coarsened until the
+  worst case over every input code fits (accumulator-aware quantization), so no observation can
+  overflow the C accumulators.
+  The codes are rounded to nearest, or by GPTQ (``rounding="gptq"``): the layer is first refitted by
+  ridge least squares to map the codes the already quantized layers produce onto the float network's
+  pre-activation (compensating the earlier layers' errors; the output layer's samples weighted by
+  tanh'(z)^2, the action's sensitivity), then rounded column by column in decreasing order of input
+  energy, each rounding error compensated on the not yet rounded weights and on the bias through the
+  inverse Gram matrix of the layer's calibration inputs.
 - Hidden activations: int8 with zero point -128 and scale ``max(relu output) / 255`` (CMSIS-NN's
   s8 kernels), or with ``activation_bits=16`` int16 with zero point 0 and scale
   ``max(relu output) / 32767`` (TFLite's 16x8 mode, CMSIS-NN's s16 kernels: int8 weights, int16
@@ -54,6 +63,9 @@ CODE_DTYPES = {8: np.int8, 16: np.int16}  # integer codes (weights, activations)
 ROUNDINGS = ("nearest", "gptq")
 QDQ_INT16_OPSET = 21  # QuantizeLinear/DequantizeLinear on int16
 GPTQ_DAMPING = 0.01  # of the mean diagonal of the Gram matrix: keeps its inverse well conditioned
+# Output-layer sample weights tanh'(z)^2 + this floor: saturated actions still keep the fit well posed.
+OUTPUT_WEIGHT_FLOOR = 1e-3
+ACCUMULATOR_LIMIT = 2**31 - 1  # every int32 accumulator of the C code stays within +-this, for any input
 # Hidden (ReLU) activation codes by bit width: (zero point, largest code). int8: real 0 is the lowest
 # code; int16: symmetric as TFLite's 16x8 scheme, so ReLU outputs use the codes 0..32767.
 HIDDEN_CODES = {8: (-128, 127), 16: (0, 32767)}
@@ -72,7 +84,7 @@ class QuantizationError(ValueError):
 class QuantizedLayer:
     """One layer. `output_scale`/`output_zero_point` are None for the last layer (Q3.12 output)."""
 
-    weight: np.ndarray  # int8 (or int16 for a 16-bit first layer) [out, in]
+    weight: np.ndarray  # int8 (int16 for 16-bit first and last layers) [out, in]
     weight_scale: np.ndarray  # float64 [out]
     bias: np.ndarray  # int32 [out], on the scale input_scale * weight_scale, zero point not folded in
     input_scale: float
@@ -328,42 +340,155 @@ def equalize_hidden_ranges(
     return tuple(DenseLayer(weight=w, bias=b) for w, b in zip(weights, biases, strict=True))
 
 
+def _gptq(weight: np.ndarray, scale: np.ndarray, code_max: int, hessian: np.ndarray, exact_columns: int = 0):
+    """GPTQ codes (float64 [out, in]) of `weight` on the per-row `scale`, for the damped Hessian
+    `hessian` ([in, in], shared by the rows, or [out, in, in], one per row).
+
+    Columns are rounded in decreasing order of their Hessian diagonal (GPTQ's "act order": the inputs
+    with the most energy first, while the most columns are left to absorb their error); each rounding
+    error is spread over the columns not yet rounded with the upper Cholesky factor U of H^-1. The last
+    `exact_columns` columns are not rounded, only compensated (the bias column of `_quantize_layer`):
+    their codes are fractional.
+    """
+    columns = weight.shape[1]
+    rounded = columns - exact_columns
+    diagonal = np.diagonal(hessian, axis1=-2, axis2=-1)
+    energy = diagonal.mean(axis=0) if hessian.ndim == 3 else diagonal
+    order = np.concatenate([np.argsort(-energy[:rounded], kind="stable"), np.arange(rounded, columns)])
+    permuted = hessian[..., order[:, None], order[None, :]]
+    if hessian.ndim == 3:
+        upper = np.stack([np.linalg.cholesky(np.linalg.inv(h)).T for h in permuted])
+    else:
+        upper = np.broadcast_to(np.linalg.cholesky(np.linalg.inv(permuted)).T, (len(weight), columns, columns))
+    remaining = weight[:, order].astype(np.float64)
+    codes = np.zeros_like(remaining)
+    for column in range(columns):
+        if column >= rounded:
+            codes[:, column] = remaining[:, column] / scale
+            continue
+        codes[:, column] = np.clip(np.round(remaining[:, column] / scale), -code_max, code_max)
+        error = (remaining[:, column] - codes[:, column] * scale) / upper[:, column, column]
+        remaining[:, column + 1 :] -= error[:, None] * upper[:, column, column + 1 :]
+    result = np.empty_like(codes)
+    result[:, order] = codes
+    return result
+
+
+def _damped(gram: np.ndarray) -> np.ndarray:
+    """`gram` + GPTQ_DAMPING * its mean diagonal on the diagonal (per matrix for a stack)."""
+    mean = np.maximum(np.diagonal(gram, axis1=-2, axis2=-1).mean(axis=-1), 1e-12)
+    return gram + GPTQ_DAMPING * np.asarray(mean)[..., None, None] * np.eye(gram.shape[-1])
+
+
 def round_weights(
     weight: np.ndarray, scale: np.ndarray, code_max: int, inputs: np.ndarray, rounding: str
 ) -> np.ndarray:
     """Integer weight codes [out, in] for `weight` on the per-row `scale`, rounded to nearest or by GPTQ.
 
-    GPTQ (Frantar et al. 2022): for each column j in turn, round it, then spread its rounding error over
-    the columns not yet rounded with the upper Cholesky factor U of H^-1, H = inputs^T inputs / N + damping,
-    which minimizes ||inputs @ (codes * scale - weight).T|| column by column.
+    GPTQ (Frantar et al. 2022): for each column j in turn (in decreasing order of input energy), round
+    it, then spread its rounding error over the columns not yet rounded with the upper Cholesky factor
+    U of H^-1, H = inputs^T inputs / N + damping, which minimizes ||inputs @ (codes * scale - weight).T||
+    column by column.
     """
     if rounding == "nearest":
         return np.clip(np.round(weight / scale[:, None]), -code_max, code_max)
-    gram = inputs.T @ inputs / len(inputs)
-    gram += GPTQ_DAMPING * max(float(np.mean(np.diag(gram))), 1e-12) * np.eye(len(gram))
-    upper = np.linalg.cholesky(np.linalg.inv(gram)).T
-    remaining = weight.astype(np.float64).copy()
-    codes = np.zeros_like(remaining)
-    for column in range(weight.shape[1]):
-        codes[:, column] = np.clip(np.round(remaining[:, column] / scale), -code_max, code_max)
-        error = (remaining[:, column] - codes[:, column] * scale) / upper[column, column]
-        remaining[:, column + 1 :] -= np.outer(error, upper[column, column + 1 :])
-    return codes
+    return _gptq(weight, scale, code_max, _damped(inputs.T @ inputs / len(inputs)))
+
+
+def accumulator_bound(weight_codes: np.ndarray, folded_bias: np.ndarray, code_range: tuple[int, int]) -> np.ndarray:
+    """Largest |accumulator| [out] of each row over every input code in `code_range` (int64).
+
+    The products w * q of the extreme codes (0 lies in every range) bound every partial sum of the C
+    loop too, so a bound below 2^31 means the int32 accumulator cannot overflow for any observation.
+    """
+    codes = weight_codes.astype(np.int64)
+    low, high = code_range
+    upper = folded_bias + np.maximum(codes * low, codes * high).sum(axis=1)
+    lower = folded_bias + np.minimum(codes * low, codes * high).sum(axis=1)
+    return np.maximum(upper, -lower)
+
+
+def _quantize_layer(
+    weight: np.ndarray,
+    bias: np.ndarray,
+    inputs: np.ndarray,
+    target: np.ndarray,
+    code_max: int,
+    code_range: tuple[int, int],
+    zero_point: int,
+    rounding: str,
+    output_layer: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(weight codes [out, in], bias codes [out], accumulator scale [out]) of one layer.
+
+    `weight` [out, in] and `bias` act on the integer input codes minus the zero point (`inputs`
+    [N, in], what the already quantized layers produce on the calibration observations) and give the
+    real pre-activation; `target` [N, out] is the float network's pre-activation on the same
+    observations. GPTQ rounding first refits the layer (ridge least squares toward `weight`, damping
+    GPTQ_DAMPING) so that it maps the quantized inputs onto the float network's pre-activation: the
+    error of the earlier layers is compensated where a linear layer can. The output layer's samples are
+    weighted by tanh'(z)^2, the linearized sensitivity of the action to z, so that saturated actions
+    count for nothing. The bias is a last GPTQ column that is compensated, not rounded (an int32 bias is
+    exact to the accumulator step). Each row's scale is `max |w| / code_max`, coarsened where the
+    worst-case accumulator over every input code in `code_range` would leave int32 (accumulator-aware
+    quantization); that only happens for 16-bit weights behind 16-bit codes.
+    """
+    if rounding == "gptq":
+        # The bias column: a constant input of the inputs' RMS keeps the Hessian balanced.
+        level = max(float(np.sqrt(np.mean(inputs**2))), 1e-12)
+        augmented = np.hstack([inputs, np.full((len(inputs), 1), level)])
+        start = np.hstack([weight, bias[:, None] / level])
+        if output_layer:
+            importance = (1.0 - np.tanh(target) ** 2) ** 2 + OUTPUT_WEIGHT_FLOOR  # [N, out]
+            gram = np.einsum("no,ni,nj->oij", importance, augmented, augmented) / importance.sum(axis=0)[:, None, None]
+            moment = np.einsum("no,ni,no->oi", importance, augmented, target) / importance.sum(axis=0)[:, None]
+            hessian = _damped(gram)
+            moment = moment + np.einsum("oij,oj->oi", hessian - gram, start)  # the ridge pulls toward `start`
+            fitted = np.linalg.solve(hessian, moment[..., None])[..., 0]
+        else:
+            gram = augmented.T @ augmented / len(augmented)
+            hessian = _damped(gram)
+            fitted = np.linalg.solve(hessian, augmented.T @ target / len(augmented) + (hessian - gram) @ start.T).T
+        body, fitted_bias = fitted[:, :-1], fitted[:, -1] * level
+    else:
+        body, fitted_bias = weight, bias
+    weight_range = np.abs(body).max(axis=1)
+    scale = np.where(weight_range > 0, weight_range / code_max, 1.0)
+    code_abs = max(abs(code_range[0]), abs(code_range[1]))
+    worst_real = np.abs(fitted_bias - zero_point * body.sum(axis=1)) + code_abs * np.abs(body).sum(axis=1)
+    scale = np.maximum(scale, worst_real / (ACCUMULATOR_LIMIT * (1 - 2**-7)))
+    for _ in range(16):
+        if rounding == "gptq":
+            codes = _gptq(fitted, scale, code_max, hessian, exact_columns=1)
+            weight_codes, bias_codes = codes[:, :-1], np.round(codes[:, -1] * level)
+        else:
+            weight_codes = round_weights(body, scale, code_max, inputs, rounding)
+            bias_codes = np.round(fitted_bias / scale)
+        weight_codes = weight_codes.astype(np.int64)
+        folded = bias_codes.astype(np.int64) - zero_point * weight_codes.sum(axis=1)
+        worst = accumulator_bound(weight_codes, folded, code_range)
+        if worst.max() <= ACCUMULATOR_LIMIT:
+            return weight_codes, bias_codes, scale
+        scale = np.where(worst > ACCUMULATOR_LIMIT, scale * (worst / ACCUMULATOR_LIMIT) * (1 + 2**-10), scale)
+    raise QuantizationError(f"no weight scale keeps the int32 accumulator clear of overflow ({worst.max()})")
 
 
 def quantize_mlp(
     layers: tuple[DenseLayer, ...],
     calibration_observations: np.ndarray,
-    input_bits: int = 12,
+    input_bits: int = 14,
     first_layer_weight_bits: int = 16,
     rounding: str = "gptq",
     equalization: float = 1.0,
     activation_bits: int = 16,
+    last_layer_weight_bits: int | None = None,
 ) -> QuantizedMLP:
     """Post-training quantization of ReLU layers + final linear layer, calibrated on the given observations.
 
     Layers are quantized in order; each one's GPTQ inputs are the codes the already quantized layers
-    produce, so later layers compensate the earlier ones' errors where they can.
+    produce and its target is the float network's pre-activation, so later layers compensate the
+    earlier ones' errors where they can. The last layer's weights have `last_layer_weight_bits`
+    (None: `first_layer_weight_bits`), the hidden layers' in between int8.
     """
     observations = np.asarray(calibration_observations, dtype=np.float64)
     in_features = layers[0].weight.shape[1]
@@ -375,16 +500,17 @@ def quantize_mlp(
         raise QuantizationError("calibration observations hold NaN or inf")
     if rounding not in ROUNDINGS:
         raise QuantizationError(f"rounding = {rounding!r}: expected one of {', '.join(ROUNDINGS)}")
-    if first_layer_weight_bits not in CODE_DTYPES:
-        raise QuantizationError(f"first_layer_weight_bits = {first_layer_weight_bits}: expected 8 or 16")
+    if last_layer_weight_bits is None:
+        last_layer_weight_bits = first_layer_weight_bits
+    for name, bits in (
+        ("first_layer_weight_bits", first_layer_weight_bits),
+        ("last_layer_weight_bits", last_layer_weight_bits),
+    ):
+        if bits not in CODE_DTYPES:
+            raise QuantizationError(f"{name} = {bits}: expected 8 or 16")
+    if not 2 <= input_bits <= 16:
+        raise QuantizationError(f"input_bits = {input_bits}: expected 2..16")
     input_code_max = (1 << (input_bits - 1)) - 1
-    # int32 accumulation of the first layer: |input code| * |weight code| * inputs must stay below 2^31.
-    first_code_max = (1 << (first_layer_weight_bits - 1)) - 1
-    if not 2 <= input_bits <= 16 or input_code_max * first_code_max * in_features >= 2**31:
-        raise QuantizationError(
-            f"input_bits = {input_bits} with {first_layer_weight_bits}-bit first-layer weights and {in_features} "
-            "inputs overflows the int32 accumulator (or is outside 2..16)"
-        )
     if activation_bits not in HIDDEN_CODES:
         raise QuantizationError(f"activation_bits = {activation_bits}: expected 8 or 16")
     hidden_zero_point, hidden_code_max = HIDDEN_CODES[activation_bits]
@@ -392,6 +518,9 @@ def quantize_mlp(
         raise QuantizationError(f"equalization = {equalization}: expected an exponent in [0, 1]")
     if equalization > 0:
         layers = equalize_hidden_ranges(layers, observations, equalization)
+    weight_bits = [8] * len(layers)
+    weight_bits[-1] = last_layer_weight_bits
+    weight_bits[0] = first_layer_weight_bits
     feature_range = np.abs(observations).max(axis=0)
     feature_range = np.where(feature_range > 0, feature_range, 1.0)
     input_inv_scale = (input_code_max / feature_range).astype(np.float32)
@@ -401,29 +530,33 @@ def quantize_mlp(
     activation = observations
     codes = quantize_inputs(observations, input_inv_scale, input_code_max).astype(np.int64)
     input_scale, input_zero_point = 1.0, 0
+    code_range = (-input_code_max, input_code_max)
     quantized: list[QuantizedLayer] = []
     for index, layer in enumerate(layers):
         last = index == len(layers) - 1
-        bits = first_layer_weight_bits if index == 0 else 8
-        code_max = (1 << (bits - 1)) - 1
-        weight = layer.weight.astype(np.float64)
-        if index == 0:
-            weight = weight * feature_scale  # fold the per-feature input scales into the columns
-        weight_range = np.abs(weight).max(axis=1)
-        weight_scale = np.where(weight_range > 0, weight_range / code_max, 1.0)
-        weight_codes = round_weights(
-            weight, weight_scale, code_max, (codes - input_zero_point).astype(np.float64), rounding
-        ).astype(CODE_DTYPES[bits])
-        accumulator_scale = input_scale * weight_scale
-        bias_codes = np.round(layer.bias.astype(np.float64) / accumulator_scale)
+        bits = weight_bits[index]
+        float_weight = layer.weight.astype(np.float64)
+        float_bias = layer.bias.astype(np.float64)
+        pre_activation = activation @ float_weight.T + float_bias
+        # The layer on integer inputs: the per-feature input scales (first layer) or the input
+        # activation scale fold into the columns.
+        weight_codes, bias_codes, accumulator_scale = _quantize_layer(
+            float_weight * (feature_scale if index == 0 else input_scale),
+            float_bias,
+            (codes - input_zero_point).astype(np.float64),
+            pre_activation,
+            (1 << (bits - 1)) - 1,
+            code_range,
+            input_zero_point,
+            rounding,
+            output_layer=last,
+        )
         _check_int32(bias_codes, f"layer {index} bias")
-
-        activation = activation @ layer.weight.astype(np.float64).T + layer.bias.astype(np.float64)
         if last:
             output_scale, output_zero_point = None, None
             ratios = accumulator_scale * (1 << OUTPUT_FRACTION_BITS)
         else:
-            activation = np.maximum(activation, 0.0)
+            activation = np.maximum(pre_activation, 0.0)
             peak = activation.max()
             output_scale = float(peak / (hidden_code_max - hidden_zero_point)) if peak > 0 else 1.0
             output_zero_point = hidden_zero_point
@@ -431,8 +564,8 @@ def quantize_mlp(
         multipliers, shifts = zip(*(quantize_multiplier(float(r)) for r in ratios), strict=True)
         quantized.append(
             QuantizedLayer(
-                weight=weight_codes,
-                weight_scale=weight_scale,
+                weight=weight_codes.astype(CODE_DTYPES[bits]),
+                weight_scale=accumulator_scale / input_scale,
                 bias=bias_codes.astype(np.int32),
                 input_scale=input_scale,
                 input_zero_point=input_zero_point,
@@ -445,6 +578,7 @@ def quantize_mlp(
         if not last:
             codes = quantized[-1].forward(codes, hidden_code_max)
             input_scale, input_zero_point = output_scale, output_zero_point
+            code_range = (hidden_zero_point, hidden_code_max)
     model = QuantizedMLP(
         input_bits=input_bits,
         input_inv_scale=input_inv_scale,
@@ -484,7 +618,12 @@ def calibrate(
         candidates.append((error, exponent, model))
     _, chosen, best = min(candidates, key=lambda candidate: candidate[:2])  # ties: the smaller exponent
     errors = {str(exponent): error for error, exponent, _ in candidates}
-    return best, {"equalization": chosen, "calibration_p99_by_equalization": errors}
+    report = {
+        "weight_bits_by_layer": [layer.weight_bits for layer in best.layers],
+        "equalization": chosen,
+        "calibration_p99_by_equalization": errors,
+    }
+    return best, report
 
 
 # ----------------------------------------------------------------- QDQ ONNX

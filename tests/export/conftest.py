@@ -48,9 +48,10 @@ def save_actor_checkpoint(path: Path, hidden_sizes=(64, 64), algo_hidden_sizes=N
 
 
 def make_run_directory(run_dir: Path, *overrides: str) -> Path:
-    """A rip-train-shaped run directory: `.hydra/config.yaml` (composed with `overrides`) and `actor.pt`."""
+    """A rip-train-shaped run directory: `.hydra/config.yaml` (composed with `overrides` on the export's own
+    reward and env groups, so the export config differs from the run's only where a test says) and `actor.pt`."""
     (run_dir / ".hydra").mkdir(parents=True, exist_ok=True)
-    OmegaConf.save(compose_config(list(overrides)), run_dir / ".hydra" / "config.yaml")
+    OmegaConf.save(compose_config(["reward=default", "env=default", *overrides]), run_dir / ".hydra" / "config.yaml")
     return save_actor_checkpoint(run_dir / "actor.pt")
 
 

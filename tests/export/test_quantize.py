@@ -19,6 +19,7 @@ from rip_torchrl.export.c_codegen import (
 from rip_torchrl.export.quantize import (
     QuantizationError,
     QuantizedMLP,
+    accumulator_bound,
     calibrate,
     equalize_hidden_ranges,
     float_actions,
@@ -59,10 +60,11 @@ def test_table_tanh_is_monotonic_and_within_5e_4_of_tanh():
     assert np.all(np.diff(values) >= 0), "the table tanh must be monotonic"
 
 
-def test_weights_are_symmetric_per_output_channel_int8_after_the_first_layer_and_biases_int32(exported):
+def test_weights_are_symmetric_per_output_channel_16_bit_at_both_ends_int8_between_biases_int32(exported):
     model = Int8Actor(exported).model
     assert model.layers[0].weight.dtype == np.int16, "default: 16-bit first layer (conf/export.yaml)"
-    assert all(layer.weight.dtype == np.int8 for layer in model.layers[1:])
+    assert model.layers[-1].weight.dtype == np.int16, "default: 16-bit last layer (first_layer_weight_bits)"
+    assert all(layer.weight.dtype == np.int8 for layer in model.layers[1:-1])
     for layer in model.layers:
         code_max = np.iinfo(layer.weight.dtype).max
         assert layer.bias.dtype == np.int32
@@ -173,6 +175,15 @@ def test_gptq_rounding_has_a_smaller_layer_output_error_than_nearest(float_layer
             "equalization": 0.0,
         },
         {"input_bits": 16, "first_layer_weight_bits": 8, "activation_bits": 8, "rounding": "gptq", "equalization": 1.0},
+        # 16-bit inputs behind 16-bit weights: only the accumulator-aware scales keep int32 clear of overflow
+        {
+            "input_bits": 16,
+            "first_layer_weight_bits": 16,
+            "activation_bits": 16,
+            "rounding": "gptq",
+            "equalization": 0.5,
+        },
+        {"input_bits": 12, "activation_bits": 8, "last_layer_weight_bits": 16, "rounding": "gptq", "equalization": 0.0},
         {
             "input_bits": 8,
             "first_layer_weight_bits": 16,
@@ -218,3 +229,61 @@ def test_calibration_keeps_the_equalization_with_the_smallest_error(float_layers
     assert errors[str(report["equalization"])] == min(errors.values()), report
     achieved = np.percentile(np.abs(model.act(closed_loop_obs) - float_actions(steep, closed_loop_obs)), 99)
     assert achieved == pytest.approx(min(errors.values()), rel=1e-12)
+
+
+def _extreme_observations(in_features: int) -> np.ndarray:
+    """Every corner of the input box (each feature far beyond its calibration range, either sign)."""
+    corners = np.array(np.meshgrid(*[[-1.0, 1.0]] * in_features)).reshape(in_features, -1).T
+    return (corners * 1e6).astype(np.float32)
+
+
+@pytest.mark.parametrize("input_bits", [14, 16])
+def test_no_observation_can_overflow_an_int32_accumulator(tmp_path, float_layers, closed_loop_obs, input_bits):
+    """16-bit weights behind 16-bit codes (the last layer; the first one with 16-bit inputs) could sum past
+    2^31; their scales are coarsened until the worst case over every input code fits."""
+    model = quantize_mlp(float_layers, closed_loop_obs, input_bits=input_bits)
+    code_max = model.input_code_max
+    ranges = [(-code_max, code_max)] + [(model.hidden_zero_point, model.hidden_code_max)] * (len(model.layers) - 1)
+    for index, (layer, code_range) in enumerate(zip(model.layers, ranges, strict=True)):
+        bound = accumulator_bound(layer.weight, layer.folded_bias, code_range)
+        assert bound.max() <= 2**31 - 1, f"layer {index}: worst-case accumulator {bound.max()}"
+    assert model.layers[-1].weight.dtype == np.int16 and np.abs(model.layers[-1].weight).max() > 127
+    extreme = _extreme_observations(model.layer_sizes[0])
+    actions = model.act(extreme)  # the reference checks every accumulator against int32
+    constants = PolicyConstants("seed_rip", 0.005, 24.0, "0" * 64)
+    (tmp_path / HEADER_NAME).write_text(render_header(model.layer_sizes, constants))
+    (tmp_path / INT8_SOURCE_NAME).write_text(render_int8_source(model, constants))
+    c_actions = CActor(tmp_path / INT8_SOURCE_NAME, cache_dir=tmp_path / "cache")(extreme)
+    assert np.array_equal(c_actions, actions)
+
+
+def test_default_scheme_keeps_an_actor_whose_int8_last_layer_dominates_within_0_03(float_layers):
+    """Trained actors end in one output neuron with a large gain over sparse hidden units (a fresh TD3 actor:
+    p99 0.033 with an int8 last layer, the hidden layer's int8 weights 0.026 of it, the last layer's 0.028).
+    The random actor made so: each hidden unit fires on 20 % of the observations (an observation box
+    sampled uniformly) and the output is amplified to a steep switch around its median."""
+    rng = np.random.default_rng(0)
+    arm, pendulum = rng.uniform(-1, 1, 10_000), rng.uniform(-np.pi, np.pi, 10_000)
+    velocity = rng.uniform(-1, 1, (10_000, 2)) * [8.0, 18.0]
+    observations = np.stack(
+        [np.sin(arm), np.cos(arm), velocity[:, 0], np.sin(pendulum), np.cos(pendulum), velocity[:, 1],
+         rng.uniform(-1, 1, 10_000)], axis=1,
+    ).astype(np.float32)  # fmt: skip
+    activation, layers = observations.astype(np.float64), []
+    for layer in float_layers[:-1]:
+        pre_activation = activation @ layer.weight.T.astype(np.float64) + layer.bias
+        bias = layer.bias - np.percentile(pre_activation, 80, axis=0)
+        layers.append(DenseLayer(weight=layer.weight.astype(np.float64), bias=bias))
+        activation = np.maximum(pre_activation - np.percentile(pre_activation, 80, axis=0), 0)
+    output = activation @ float_layers[-1].weight.T.astype(np.float64)
+    gain = 24 / output.std()
+    layers.append(DenseLayer(weight=float_layers[-1].weight * gain, bias=-gain * np.median(output, axis=0)))
+    layers = tuple(layers)
+    reference = float_actions(layers, observations)
+    p99 = {}
+    for name, settings in (("default", {}), ("int8 last layer", {"last_layer_weight_bits": 8})):
+        model, report = calibrate(layers, observations, **settings)
+        p99[name] = float(np.percentile(np.abs(model.act(observations) - reference), 99))
+        assert report["weight_bits_by_layer"] == [16, 8, settings.get("last_layer_weight_bits", 16)]
+    print(f"high-gain actor, p99 |int8 - float|: {p99}")
+    assert p99["default"] <= 0.03 < p99["int8 last layer"], p99

@@ -17,6 +17,7 @@ from rip_torchrl.export.runtime import CActor, OnnxActor
 from rip_torchrl.plant.params import load_plant
 
 REFERENCE = Path(__file__).resolve().parents[2] / "export" / "reference"
+REALISTIC_SUCCESS_FLOOR = 0.85  # measured on these 20 resets (onnx and q8) when the reference was shipped; goal 0.99
 SHIPPED = ("actor.onnx", "rip_policy.h", "rip_policy_f32.c", "rip_policy_q8.c", "manifest.json")
 
 pytestmark = pytest.mark.skipif(
@@ -40,10 +41,23 @@ def test_reference_constants_match_the_plant_file():
     assert float(OnnxActor(REFERENCE / "actor.onnx").metadata["voltage_scale"]) == scale
 
 
-@pytest.mark.parametrize("variant", ["actor.onnx", "rip_policy_q8.c"])
-def test_reference_policy_succeeds_on_20_seeded_resets(variant):
+def _success_rate(variant: str, env_preset: str) -> dict:
     actor = OnnxActor(REFERENCE / variant) if variant.endswith(".onnx") else CActor(REFERENCE / variant)
-    env = make_env(compose_config(["plant=seed_rip"]), batch_size=(20,), seed=0)
+    env = make_env(compose_config(["plant=seed_rip", f"env={env_preset}"]), batch_size=(20,), seed=0)
     summary = closed_loop_summary(env, ArrayPolicy(actor, variant), seed=0)
-    print(f"reference {variant}: {summary}")
+    print(f"reference {variant} on env={env_preset}: {summary}")
+    return summary
+
+
+@pytest.mark.parametrize("variant", ["actor.onnx", "rip_policy_q8.c"])
+def test_reference_policy_succeeds_on_20_seeded_resets_with_ideal_sensors(variant):
+    summary = _success_rate(variant, "default")
     assert summary["success_rate"] == 1.0, summary
+
+
+@pytest.mark.parametrize("variant", ["actor.onnx", "rip_policy_q8.c"])
+def test_reference_policy_on_20_resets_of_the_realistic_model(variant):
+    """The goal is >= 99 % on the realistic model (env=sim2real); the shipped reference is not there yet
+    (export/reference/README.md has its measured rate over 100 resets). This holds it to what it does."""
+    summary = _success_rate(variant, "sim2real")
+    assert summary["success_rate"] >= REALISTIC_SUCCESS_FLOOR, summary

@@ -20,12 +20,12 @@ plant:
     rotor_inertia: 0.00013
     max_voltage: 24.0
 reward:
-  arm_angle: 0.1
+  arm_angle: 0.5
   pendulum_angle: 0.2
   arm_velocity: 0.001
   pendulum_velocity: 0.001
-  action: 0.01
-  action_change: 0.01
+  action: 0.05
+  action_change: 0.1
   baseline: 1.0
   baseline_arm_angle: 1.0471976
   baseline_arm_velocity: 30.0
@@ -38,6 +38,9 @@ env:
   compile_dynamics: true
   dtype: float32
   action_delay: 0
+  latency:
+  - 0.0
+  - 0.005
   reset:
     arm_angle:
     - -0.7853981634
@@ -52,12 +55,24 @@ env:
     - 0.0
     - 0.0
   sensors:
-    counts_per_revolution: 0
+    counts_per_revolution: 2048
     angle_noise_std: 0.0
     velocity_cutoff_hz: 50.0
   randomization:
     relative_range: 0.0
-    per_parameter: {}
+    per_parameter:
+      arm.length: 0.03
+      arm.inertia: 0.2
+      arm.damping: 0.8
+      pendulum.mass: 0.03
+      pendulum.com: 0.05
+      pendulum.inertia: 0.1
+      pendulum.damping: 0.8
+      motor.resistance: 0.15
+      motor.inductance: 0.3
+      motor.torque_constant: 0.1
+      motor.back_emf_constant: 0.1
+      motor.rotor_inertia: 0.15
 algo:
   name: td3
   gamma: 0.99
@@ -72,6 +87,8 @@ algo:
   hidden_sizes:
   - 64
   - 64
+  critic_layer_norm: true
+  actor_average_tau: 0.00025
   smoothness_spatial_weight: 1.0
   smoothness_temporal_weight: 0.1
   smoothness_observation_std:
@@ -82,14 +99,27 @@ algo:
   - 0.01
   - 0.3
   - 0.0
+  critic_privileged: true
 collector:
-  num_envs: 8
+  num_envs: 16
   frames_per_batch: 64
+  compile_dynamics: true
   init_random_frames: 5000
-  updates_per_frame: 1.0
+  updates_per_frame: 2.0
+  upright_start_fraction: 0.5
+  upright_start_pendulum_angle:
+  - -0.3
+  - 0.3
+  upright_start_arm_velocity:
+  - -4.0
+  - 4.0
+  upright_start_pendulum_velocity:
+  - -4.0
+  - 4.0
 replay_buffer:
   capacity: 1000000
   batch_size: 128
+  n_steps: 1
 optim:
   actor_lr: 0.001
   critic_lr: 0.001
@@ -104,7 +134,7 @@ train:
   window: 10
   stop_return: 500.0
   stop_success_rate: 1.0
-  max_frames: 400000
+  max_frames: 250000
   eval_every_frames: 10000
   eval_episodes: 100
   checkpoint_every_frames: 10000

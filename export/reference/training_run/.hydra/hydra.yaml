@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: /tmp/fresh_s1
+    dir: /tmp/exp/refC
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -118,21 +118,19 @@ hydra:
   mode: RUN
   searchpath: []
   callbacks: {}
-  output_subdir: .hydra
+  output_subdir: ${hydra_subdir_unless_resume:${resume}}
   overrides:
     hydra:
-    - hydra.run.dir=/tmp/fresh_s1
+    - hydra.run.dir=/tmp/exp/refC
     - hydra.mode=RUN
     task:
     - seed=1
-    - algo.smoothness_spatial_weight=1.0
-    - algo.smoothness_temporal_weight=0.1
     - env.compile_dynamics=true
-    - train.max_frames=400000
+    - train.max_frames=250000
   job:
     name: train
     chdir: null
-    override_dirname: algo.smoothness_spatial_weight=1.0,algo.smoothness_temporal_weight=0.1,env.compile_dynamics=true,seed=1,train.max_frames=400000
+    override_dirname: env.compile_dynamics=true,seed=1,train.max_frames=250000
     id: ???
     num: ???
     config_name: config
@@ -157,15 +155,15 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /tmp/fresh_s1
+    output_dir: /tmp/exp/refC
     choices:
       logger: csv
       optim: default
       replay_buffer: default
       collector: default
       algo: td3
-      env: default
-      reward: default
+      env: sim2real
+      reward: balance
       plant: seed_rip
       hydra/env: default
       hydra/callbacks: null

@@ -1,5 +1,3 @@
 - seed=1
-- algo.smoothness_spatial_weight=1.0
-- algo.smoothness_temporal_weight=0.1
 - env.compile_dynamics=true
-- train.max_frames=400000
+- train.max_frames=250000
