@@ -14,8 +14,8 @@ import math
 from pathlib import Path
 
 import torch
-
 from report import replace_block
+
 from rip_torchrl.envs.factory import make_env
 from rip_torchrl.evaluation.cli import EvalConfig, compose_eval_config
 from rip_torchrl.evaluation.metrics import aggregate

@@ -1,8 +1,8 @@
 """The reward presets against the stopping rule that goes with them (window mean return, docs/reward.md).
 
-`reward=balance` (the training default) and `reward=default` with `train.stop_return=500`, and
-`reward=seed_scale` with the seed's own 860: in each, an episode that never swings up scores far below the stopping return and a
-paper-level swing-up (the classical baseline's 2.1 s) above it.
+`reward=balance` (the training default) with `train.stop_return=450`, `reward=default` with 500, and
+`reward=seed_scale` with the seed's own 860: in each, an episode that never swings up scores far below
+the stopping return and a paper-level swing-up (the classical baseline's 2.1 s) above it.
 """
 
 import math
