@@ -38,6 +38,7 @@ from rip_torchrl.config import CONFIG_DIR, build_dataclass
 from rip_torchrl.envs.factory import make_env
 from rip_torchrl.rl import checkpoint
 from rip_torchrl.rl.agents import (
+    AlgoConfig,
     actor_parameters,
     critic_in_keys,
     critic_loss_keys,
@@ -64,6 +65,8 @@ TRANSITION_KEYS = (
     ("next", "done"),
     ("next", "terminated"),
 )
+# What an asymmetric critic reads beyond them (algo.critic_privileged).
+PRIVILEGED_KEYS = ("privileged", ("next", "privileged"))
 LAST_CHECKPOINT = "last.pt"
 BEST_CHECKPOINT = "best.pt"
 FINAL_ACTOR = "actor.pt"
@@ -129,6 +132,11 @@ class UprightEpisodes:
             self.upright = torch.where(is_init[:, step], fresh, self.upright)
             marks[:, step] = self.upright
         return marks
+
+
+def transition_keys(algo: AlgoConfig) -> tuple:
+    """The entries of a one-step transition that the losses of `algo` read."""
+    return TRANSITION_KEYS + (PRIVILEGED_KEYS if "privileged" in critic_in_keys(algo) else ())
 
 
 def make_replay_buffer(settings: Settings) -> TensorDictReplayBuffer:
@@ -266,8 +274,7 @@ def train(cfg: DictConfig) -> str:
                          make_smoothness_penalty(settings.algo, actor.module),
                          critic_loss=make_critic_loss(settings.algo, loss))  # fmt: skip
     to_transitions = NStepTransitions(settings.replay_buffer.n_steps, settings.algo.gamma)
-    privileged = ("privileged", ("next", "privileged")) if "privileged" in critic_in_keys(settings.algo) else ()
-    stored_keys = TRANSITION_KEYS + privileged + to_transitions.added_keys
+    stored_keys = transition_keys(settings.algo) + to_transitions.added_keys
     upright_episodes = UprightEpisodes(env.base_env.reset_distribution, settings.collector.num_envs)
     for batch in collector:
         transitions = to_transitions(batch)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
+from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictModuleBase, TensorDictSequential
 from torch import Tensor, nn
 from torchrl.data import TensorSpec
 from torchrl.modules import (
@@ -201,14 +201,26 @@ def make_loss(algo: AlgoConfig, actor: TensorDictModule, critic: ValueOperator, 
     return loss, FusedSoftUpdate(loss, tau=algo.tau)
 
 
-def _actor_for_loss(algo: AlgoConfig, actor: TensorDictModule) -> TensorDictModule:
-    """The actor as the loss sees it. TorchRL's losses build the next state's critic input from the
-    actor's in_keys and outputs only, so with `algo.critic_privileged` the actor passes `privileged`
-    through unchanged (no parameters; the exported actor is `actor` itself and never reads it)."""
-    if not algo.critic_privileged:
-        return actor
-    passthrough = TensorDictModule(nn.Identity(), in_keys=["privileged"], out_keys=["privileged"])
-    return TensorDictSequential(actor, passthrough)
+class _ActorKeepingPrivileged(TensorDictModuleBase):
+    """`actor` as the loss sees it with an asymmetric critic. TorchRL's losses build the next state's
+    critic input from the actor's in_keys and outputs only, so this declares `privileged` as an input
+    too; it computes exactly `actor` (which never reads it) with the same parameters under the same
+    names, so checkpoints and the averaged actor see the actor's own layout."""
+
+    def __init__(self, actor: TensorDictModule) -> None:
+        super().__init__()
+        self.module = actor.module
+        self.in_keys = [*actor.in_keys, "privileged"]
+        self.out_keys = list(actor.out_keys)
+        self._actor = (actor,)  # a tuple: not registered a second time as a submodule
+
+    def forward(self, tensordict: TensorDictBase, *args, **kwargs) -> TensorDictBase:
+        return self._actor[0](tensordict, *args, **kwargs)
+
+
+def _actor_for_loss(algo: AlgoConfig, actor: TensorDictModule) -> TensorDictModuleBase:
+    """The actor as the loss sees it: itself, or with `algo.critic_privileged` `_ActorKeepingPrivileged`."""
+    return _ActorKeepingPrivileged(actor) if algo.critic_privileged else actor
 
 
 def critic_loss_keys(algo: AlgoConfig) -> tuple[str, ...]:

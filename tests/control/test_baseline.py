@@ -19,7 +19,7 @@ ARM_TRAVEL = math.pi / 3  # rad: also asked of qube_servo2, whose hardware limit
 
 @pytest.mark.parametrize("plant", ["seed_rip", "qube_servo2"])
 def test_swings_up_and_balances_every_reset(plant: str) -> None:
-    env = make_base_env(compose_config([f"plant={plant}", "env.dtype=float64"]), batch_size=(RESETS,), seed=0)
+    env = make_base_env(compose_config([f"plant={plant}", "env=default", "env.dtype=float64"]), batch_size=(RESETS,), seed=0)
     controller = EnergySwingUpLQR(env.plant, env.period, env.simulator)
     td = env.reset()
     states, terminated = [], torch.zeros(RESETS, dtype=torch.bool)
@@ -45,7 +45,7 @@ def test_swings_up_and_balances_every_reset(plant: str) -> None:
 
 
 def test_default_gains_follow_the_plant() -> None:
-    env = make_base_env(compose_config(["plant=qube_servo2"]), batch_size=(2,), seed=0)
+    env = make_base_env(compose_config(["plant=qube_servo2", "env=default"]), batch_size=(2,), seed=0)
     controller = EnergySwingUpLQR(env.plant, env.period, env.simulator)
     assert controller.gains == BaselineGains.for_plant(env.plant)
     assert controller.gains != BaselineGains()

@@ -2,11 +2,13 @@
 
 import torch
 from omegaconf import OmegaConf
+from tensordict import TensorDict
 from torch import nn
 from torchrl.data import Bounded
 
 from rip_torchrl.config import compose_config
-from rip_torchrl.rl.agents import make_actor, make_critic
+from rip_torchrl.envs.rotary_pendulum import PRIVILEGED_DIM
+from rip_torchrl.rl.agents import make_actor, make_critic, make_loss
 from rip_torchrl.rl.settings import Settings
 
 
@@ -28,12 +30,28 @@ def test_the_actor_is_the_seeds_64_64_relu_tanh_network():
 def test_default_critics_normalize_each_hidden_layer():
     critic = make_critic(_settings().algo)
     assert _layers(critic) == ["Linear", "LayerNorm", "ReLU", "Linear", "LayerNorm", "ReLU", "Linear"]
-    q = critic.module(torch.randn(5, 7), torch.rand(5, 1) * 2 - 1)
+    q = critic.module(torch.randn(5, 7), torch.randn(5, PRIVILEGED_DIM), torch.rand(5, 1) * 2 - 1)
     assert q.shape == (5, 1)
 
 
+def test_the_default_critics_also_read_the_privileged_state_the_actor_never_does():
+    """Asymmetric actor-critic: the critics see the true state, parameters and latency; the actor (the
+    exported network) reads the 7-value observation only, also inside the loss."""
+    algo = _settings().algo
+    spec = Bounded(-1.0, 1.0, (1,))
+    actor, critic = make_actor(algo, spec), make_critic(algo)
+    assert algo.critic_privileged and actor.in_keys == ["observation"]
+    assert critic.in_keys == ["observation", "privileged", "action"]
+    assert next(layer for layer in critic.modules() if isinstance(layer, nn.Linear)).in_features == 7 + PRIVILEGED_DIM + 1
+    loss, _ = make_loss(algo, actor, critic, spec)
+    sample = TensorDict({"observation": torch.randn(4, 7), "privileged": torch.randn(4, PRIVILEGED_DIM)}, [4])
+    action = loss.actor_network(sample.clone())["action"]
+    sample["privileged"] = torch.randn(4, PRIVILEGED_DIM) * 100
+    torch.testing.assert_close(loss.actor_network(sample.clone())["action"], action)
+
+
 def test_critic_layer_norm_false_gives_the_seeds_critics():
-    critic = make_critic(_settings("algo.critic_layer_norm=false").algo)
+    critic = make_critic(_settings("algo.critic_layer_norm=false", "algo.critic_privileged=false").algo)
     assert _layers(critic) == ["Linear", "ReLU", "Linear", "ReLU", "Linear"]
     assert [layer.in_features for layer in critic.modules() if isinstance(layer, nn.Linear)] == [8, 64, 64]
 

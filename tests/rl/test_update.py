@@ -18,7 +18,7 @@ from rip_torchrl.rl.agents import (
 )
 from rip_torchrl.rl.settings import Settings
 from rip_torchrl.rl.smoothness import make_smoothness_penalty
-from rip_torchrl.train import TRANSITION_KEYS, make_training_env, make_update
+from rip_torchrl.train import make_training_env, make_update, transition_keys
 
 
 def _learner(settings: Settings, action_spec, compile_update: bool, seed: int = 0):
@@ -45,7 +45,7 @@ def _setup(*overrides: str):
     settings = Settings.from_config(cfg)
     env = make_training_env(cfg, num_envs=4, seed=0)
     with torch.no_grad():
-        transitions = env.rollout(64, break_when_any_done=False).reshape(-1).select(*TRANSITION_KEYS)
+        transitions = env.rollout(64, break_when_any_done=False).reshape(-1).select(*transition_keys(settings.algo))
     batches = [transitions[torch.randperm(transitions.numel(), generator=torch.Generator().manual_seed(i))[:128]]
                for i in range(6)]  # fmt: skip
     return settings, env.action_spec_unbatched, batches
