@@ -19,7 +19,8 @@ ARM_TRAVEL = math.pi / 3  # rad: also asked of qube_servo2, whose hardware limit
 
 @pytest.mark.parametrize("plant", ["seed_rip", "qube_servo2"])
 def test_swings_up_and_balances_every_reset(plant: str) -> None:
-    env = make_base_env(compose_config([f"plant={plant}", "env=default", "env.dtype=float64"]), batch_size=(RESETS,), seed=0)
+    cfg = compose_config([f"plant={plant}", "env=default", "env.dtype=float64"])  # the seed's ideal env
+    env = make_base_env(cfg, batch_size=(RESETS,), seed=0)
     controller = EnergySwingUpLQR(env.plant, env.period, env.simulator)
     td = env.reset()
     states, terminated = [], torch.zeros(RESETS, dtype=torch.bool)

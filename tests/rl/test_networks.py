@@ -42,7 +42,8 @@ def test_the_default_critics_also_read_the_privileged_state_the_actor_never_does
     actor, critic = make_actor(algo, spec), make_critic(algo)
     assert algo.critic_privileged and actor.in_keys == ["observation"]
     assert critic.in_keys == ["observation", "privileged", "action"]
-    assert next(layer for layer in critic.modules() if isinstance(layer, nn.Linear)).in_features == 7 + PRIVILEGED_DIM + 1
+    first_layer = next(layer for layer in critic.modules() if isinstance(layer, nn.Linear))
+    assert first_layer.in_features == 7 + PRIVILEGED_DIM + 1
     loss, _ = make_loss(algo, actor, critic, spec)
     sample = TensorDict({"observation": torch.randn(4, 7), "privileged": torch.randn(4, PRIVILEGED_DIM)}, [4])
     action = loss.actor_network(sample.clone())["action"]
