@@ -40,9 +40,11 @@ COLUMNS = (
 )
 
 
-def condition_summary(policy: str, path: str, episodes: int, overrides: list[str]) -> dict:
+def condition_summary(policy: str, path: str, episodes: int, overrides: list[str], plant: str = "seed_rip") -> dict:
     """rip-eval's aggregates for one condition (no plots, nothing written)."""
-    cfg = compose_eval_config([f"policy={policy}", f"path={path}", f"episodes={episodes}", *overrides])
+    cfg = compose_eval_config(
+        [f"policy={policy}", f"path={path}", f"episodes={episodes}", f"plant={plant}", *overrides]
+    )
     settings = EvalConfig.from_config(cfg)
     torch.set_num_threads(settings.threads)
     env = make_env(cfg, batch_size=[episodes], seed=settings.seed)
@@ -56,11 +58,11 @@ def _cell(summary: dict, key, template: str) -> str:
     return " / ".join("-" if math.isnan(value) else template.format(value) for value in values)
 
 
-def table(policy: str, path: str, episodes: int) -> list[str]:
+def table(policy: str, path: str, episodes: int, plant: str = "seed_rip") -> list[str]:
     header = ["condition", "success", *(label for label, _, _ in COLUMNS), "arm left its travel"]
     rows = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for name, overrides in CONDITIONS.items():
-        summary = condition_summary(policy, path, episodes, overrides)
+        summary = condition_summary(policy, path, episodes, overrides, plant)
         cells = [f"{100 * summary['success']['rate']:.0f} %", *(_cell(summary, key, fmt) for _, key, fmt in COLUMNS)]
         rows.append("| " + " | ".join([name, *cells, f"{100 * summary['terminated']['rate']:.0f} %"]) + " |")
         print(rows[-1], flush=True)
@@ -72,9 +74,10 @@ def main() -> None:
     parser.add_argument("--policy", default="onnx", help="rip-eval's policy kind: checkpoint | onnx | int8 | c")
     parser.add_argument("--path", required=True)
     parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--plant", default="seed_rip", help="conf/plant/<name>.yaml")
     parser.add_argument("--update", type=Path, default=None, help="rewrite the table block in this Markdown file")
     args = parser.parse_args()
-    rows = table(args.policy, args.path, args.episodes)
+    rows = table(args.policy, args.path, args.episodes, args.plant)
     if args.update is not None:
         replace_block(args.update, "conditions", rows)
 
