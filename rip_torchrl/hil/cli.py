@@ -35,15 +35,28 @@ from rip_torchrl.evaluation.rollout import Trajectories
 from rip_torchrl.hil.build import PRECISIONS, BuildError, build_image
 from rip_torchrl.hil.constants import FirmwareConstants, firmware_config
 from rip_torchrl.hil.link import LinkError
-from rip_torchrl.hil.loop import HilError, HilSession, check_firmware, seeded_conditions, trajectories
+from rip_torchrl.hil.loop import (
+    EpisodeConditions,
+    HilError,
+    HilSession,
+    check_firmware,
+    seeded_conditions,
+    trajectories,
+)
 from rip_torchrl.hil.protocol import Fault, State
 from rip_torchrl.hil.qemu import QemuFirmware
 from rip_torchrl.plant.params import PlantConfigError
 
 
+def seeded_episodes(cfg, episodes: int, seed: int) -> tuple[torch.Tensor, list[EpisodeConditions]]:
+    """The initial states [N, 5] and per-episode conditions that `rip-eval` (run_episodes) draws for N
+    episodes with `seed` on the env config of `cfg`."""
+    return seeded_conditions(make_base_env(cfg, batch_size=(episodes,), seed=seed))
+
+
 def seeded_resets(cfg, episodes: int, seed: int) -> torch.Tensor:
-    """The initial states [N, 5] that `rip-eval` (run_episodes) draws for N episodes with `seed`."""
-    return make_base_env(cfg, batch_size=(episodes,), seed=seed).reset()["state"]
+    """The initial states [N, 5] of `seeded_episodes`."""
+    return seeded_episodes(cfg, episodes, seed)[0]
 
 
 def save_trajectories(trajectory: Trajectories, path: Path) -> None:
@@ -119,7 +132,7 @@ def main(argv: Sequence[str] | None = None) -> None:
                 return
             steps = args.steps or env.max_steps
             episodes = []
-            initial, conditions = seeded_conditions(make_base_env(cfg, batch_size=(args.episodes,), seed=args.seed))
+            initial, conditions = seeded_episodes(cfg, args.episodes, args.seed)
             for index, (state, condition) in enumerate(zip(initial, conditions, strict=True)):
                 episodes.append(session.run_episode(state, steps=steps, conditions=condition))
                 print(f"episode {index}: {episodes[-1].steps} steps, faults {[f.faults for f in episodes[-1].faults]}")
