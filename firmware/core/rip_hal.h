@@ -13,8 +13,11 @@ enum { RIP_BOARD_HOST = 0, RIP_BOARD_QEMU = 1, RIP_BOARD_STM32F4 = 2 };
 uint32_t hal_time_us(void);
 /* Queue bytes for the UART; never blocks for longer than the bytes take on the wire. */
 void hal_uart_write(const uint8_t *data, size_t length);
-/* Drive the H-bridge (compare 0 = motor off). */
+/* Drive the H-bridge (compare 0 = motor off, at once: not at the next PWM period). */
 void hal_motor_apply(rip_pwm pwm);
+/* Force the bridge off at its pins whatever the timer and the app's state: called from the fault
+ * handlers with a fresh stack, so it touches only peripheral registers. */
+void hal_bridge_off(void);
 /* Raw encoder counts; boards whose plant is on the host (QEMU) return 0 (samples arrive in SENSOR frames). */
 int32_t hal_encoder_arm(void);
 int32_t hal_encoder_pendulum(void);

@@ -13,6 +13,9 @@
 static volatile uint32_t systick_ms;
 static volatile uint32_t clock_at_tick_us[WRAPS + 1u];
 
+/* No board here: the fault handlers (boards/common/startup.c) have no bridge to turn off. */
+void hal_bridge_off(void) {}
+
 void SysTick_Handler(void)
 {
     uint32_t ms = systick_ms;

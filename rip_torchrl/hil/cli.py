@@ -44,7 +44,7 @@ from rip_torchrl.hil.loop import (
     trajectories,
 )
 from rip_torchrl.hil.protocol import Fault, State
-from rip_torchrl.hil.qemu import QemuFirmware
+from rip_torchrl.hil.qemu import MACHINES, QemuFirmware
 from rip_torchrl.plant.params import PlantConfigError
 
 
@@ -105,7 +105,10 @@ def main(argv: Sequence[str] | None = None) -> None:
         default=None,
         help="rip_policy.h and sources (default: export/reference, else a random actor)",
     )
-    parser.add_argument("--elf", type=Path, default=None, help="a prebuilt QEMU image instead of building one")
+    parser.add_argument("--board", choices=tuple(MACHINES), default="qemu",
+                        help="the firmware board to build and boot: qemu (mps2-an386) or stm32f4, the NUCLEO board's "
+                             "own code in QEMU's netduinoplus2")  # fmt: skip
+    parser.add_argument("--elf", type=Path, default=None, help="a prebuilt image of --board instead of building one")
     parser.add_argument("--out", type=Path, default=Path("outputs/hil"), help="output directory")
     parser.add_argument("--fault-demo", action="store_true", help="show the arm-limit fault path and exit")
     parser.add_argument(
@@ -122,9 +125,9 @@ def main(argv: Sequence[str] | None = None) -> None:
         if args.env != "nominal":
             cfg = compose_config([f"env={args.env}", *args.overrides])
         constants = FirmwareConstants.from_config(cfg)
-        elf = args.elf or build_image("qemu", args.precision, args.policy_dir, args.overrides)
+        elf = args.elf or build_image(args.board, args.precision, args.policy_dir, args.overrides)
         env = make_base_env(cfg, seed=args.seed)
-        with QemuFirmware(elf) as firmware:
+        with QemuFirmware(elf, board=args.board) as firmware:
             check_firmware(firmware.ready, constants)
             session = HilSession(firmware.link, firmware.ready, env, seed=args.seed)
             if args.fault_demo:
@@ -140,10 +143,12 @@ def main(argv: Sequence[str] | None = None) -> None:
         trajectory = trajectories(episodes, env.period, steps)
         per_episode = trajectory.metrics()
         title = (
-            f"rip-hil: {elf.name} ({args.precision}) in QEMU on {env.plant.name} ({args.env}), {args.episodes} episodes"
+            f"rip-hil: {elf.name} ({args.board}, {args.precision}) in QEMU on {env.plant.name} ({args.env}), "
+            f"{args.episodes} episodes"
         )
         print(format_table(aggregate(per_episode), title))
-        header = {"policy": f"firmware-{args.precision}", "path": str(elf), "plant": env.plant.name, "env": args.env,
+        header = {"policy": f"firmware-{args.precision}", "board": args.board, "path": str(elf), "plant": env.plant.name,
+                  "env": args.env,
                   "episodes": args.episodes, "seed": args.seed, "period": env.period,
                   "link": {"frames_ok": counters.frames_ok, "dropped": counters.dropped}}  # fmt: skip
         write_json(args.out / "metrics.json", metrics_payload(per_episode, trajectory.states[:, 0], header))

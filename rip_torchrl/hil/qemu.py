@@ -1,4 +1,6 @@
-"""Boot a firmware image in QEMU (`mps2-an386`, Cortex-M4F) with its UART on a local TCP port.
+"""Boot a firmware image in QEMU with its UART on a local TCP port: the `qemu` board's image on
+`mps2-an386` (Cortex-M4F), the `stm32f4` board's own image on `netduinoplus2` (STM32F405, Cortex-M4F;
+docs/firmware.md lists what that emulator does not model).
 
 QEMU waits (`wait=on`) until the host connects, so nothing the firmware sends is lost; the host then waits
 for the READY frame before sending anything, because bytes sent before the guest enables its UART are lost.
@@ -17,7 +19,9 @@ from pathlib import Path
 from rip_torchrl.hil.link import LinkError, SerialLink
 from rip_torchrl.hil.protocol import Ready
 
-MACHINE = "mps2-an386"
+# board -> (QEMU machine, index of the firmware's UART among the machine's serial ports: netduinoplus2's
+# first is USART1, the board talks on USART2)
+MACHINES = {"qemu": ("mps2-an386", 0), "stm32f4": ("netduinoplus2", 1)}
 QEMU_BINARY = "qemu-system-arm"
 READY_TIMEOUT = 30.0  # s of wall clock: a guard against a firmware that never boots
 
@@ -28,9 +32,13 @@ def free_tcp_port() -> int:
         return probe.getsockname()[1]
 
 
-def qemu_command(elf: Path, port: int, extra: Sequence[str] = (), icount: bool = True) -> list[str]:
-    """The exact QEMU command line for `elf` with UART0 on 127.0.0.1:`port`."""
-    command = [QEMU_BINARY, "-machine", MACHINE, "-nographic", "-monitor", "none"]
+def qemu_command(elf: Path, port: int, extra: Sequence[str] = (), icount: bool = True, board: str = "qemu") -> list[str]:
+    """The exact QEMU command line for `board`'s image `elf` with its UART on 127.0.0.1:`port`."""
+    if board not in MACHINES:
+        raise ValueError(f"board = {board!r}: QEMU runs {', '.join(MACHINES)}")
+    machine, uart = MACHINES[board]
+    command = [QEMU_BINARY, "-machine", machine, "-nographic", "-monitor", "none"]
+    command += ["-serial", "null"] * uart
     command += ["-serial", f"tcp:127.0.0.1:{port},server=on,wait=on,nodelay=on"]
     if icount:
         command += ["-icount", "shift=0"]
@@ -40,17 +48,19 @@ def qemu_command(elf: Path, port: int, extra: Sequence[str] = (), icount: bool =
 class QemuFirmware:
     """A running QEMU with the firmware and the host's `SerialLink` to it (context manager).
 
-    `ready` is the firmware's READY frame. `extra_args` go to QEMU (e.g. `-plugin` for counting).
+    `ready` is the firmware's READY frame. `extra_args` go to QEMU (e.g. `-plugin` for counting); `board` is
+    the board the image was built for (`MACHINES`).
     """
 
-    def __init__(self, elf: str | Path, extra_args: Sequence[str] = (), icount: bool = True) -> None:
+    def __init__(self, elf: str | Path, extra_args: Sequence[str] = (), icount: bool = True,
+                 board: str = "qemu") -> None:  # fmt: skip
         self.elf = Path(elf)
         if not self.elf.is_file():
             raise FileNotFoundError(f"{self.elf}: no such firmware image (build it with `make firmware`)")
         if shutil.which(QEMU_BINARY) is None:
             raise LinkError(f"{QEMU_BINARY} not found (install it with `make toolchain`)")
         self.port = free_tcp_port()
-        self.command = qemu_command(self.elf, self.port, extra_args, icount)
+        self.command = qemu_command(self.elf, self.port, extra_args, icount, board)
         self.process: subprocess.Popen | None = None
         self.link: SerialLink | None = None
         self.ready: Ready | None = None

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from rip_torchrl.hil.build import FIRMWARE_DIR, PRECISIONS, default_policy_dir, run_make
-from rip_torchrl.hil.qemu import MACHINE, QEMU_BINARY
+from rip_torchrl.hil.qemu import MACHINES, QEMU_BINARY
 
-SEMIHOSTING = [QEMU_BINARY, "-machine", MACHINE, "-nographic", "-monitor", "none", "-serial", "null",
+SEMIHOSTING = [QEMU_BINARY, "-machine", MACHINES["qemu"][0], "-nographic", "-monitor", "none", "-serial", "null",
                "-semihosting-config", "enable=on,target=native"]  # fmt: skip
 HARNESS_TIMEOUT = 300  # s: a guard against a hung emulator, not a measurement
 

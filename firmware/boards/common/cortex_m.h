@@ -12,12 +12,22 @@
 #define SCB_CPACR RIP_REG32(0xE000ED88u) /* CP10/CP11 access: the FPU */
 #define SCB_AIRCR RIP_REG32(0xE000ED0Cu)
 #define NVIC_ISER(n) RIP_REG32(0xE000E100u + 4u * (n))
+#define NVIC_ISPR(n) RIP_REG32(0xE000E200u + 4u * (n))
 #define NVIC_IPR_BYTE(irq) (*(volatile uint8_t *)(0xE000E400u + (irq)))
 #define DWT_CTRL RIP_REG32(0xE0001000u)
 #define DWT_CYCCNT RIP_REG32(0xE0001004u)
 #define DEMCR RIP_REG32(0xE000EDFCu)
 
-static inline void rip_disable_irq(void) { __asm volatile("cpsid i" ::: "memory"); }
-static inline void rip_enable_irq(void) { __asm volatile("cpsie i" ::: "memory"); }
+/* Interrupts off, returning the previous PRIMASK: nests inside a caller's own critical section. */
+static inline uint32_t rip_irq_save(void)
+{
+    uint32_t primask;
+    __asm volatile("mrs %0, primask\n\tcpsid i" : "=r"(primask)::"memory");
+    return primask;
+}
+static inline void rip_irq_restore(uint32_t primask) { __asm volatile("msr primask, %0" ::"r"(primask) : "memory"); }
+/* Mask the interrupts of priority `priority` and lower (numerically >= it); 0 unmasks all. Those of
+ * higher priority (the UART's receive) keep running. */
+static inline void rip_set_basepri(uint32_t priority) { __asm volatile("msr basepri, %0" ::"r"(priority) : "memory"); }
 
 #endif

@@ -3,6 +3,7 @@
 #include <stdint.h>
 
 #include "cortex_m.h"
+#include "rip_hal.h"
 
 extern uint32_t _sidata, _sdata, _edata, _sbss, _ebss;
 extern int main(void);
@@ -29,10 +30,17 @@ void Reset_Handler(void)
     rip_after_main(main());
 }
 
-void Default_Handler(void)
+/* A fault may come from a stack overflow or a corrupted stack pointer, so the handler takes the top of
+ * the stack afresh before it calls C, and touches no state but the bridge's registers. It then spins with
+ * interrupts off: on the STM32 the watchdog resets the MCU, which boots into FAULT. */
+__attribute__((naked)) void Default_Handler(void)
 {
-    for (;;) {
-    }
+    __asm volatile("cpsid i\n\t"
+                   "ldr r0, =_estack\n\t"
+                   "mov sp, r0\n\t"
+                   "bl hal_bridge_off\n\t"
+                   "1: b 1b\n\t"
+                   ".ltorg");
 }
 
 /* Images without a time base (the unit tests) keep SysTick on the default handler. */

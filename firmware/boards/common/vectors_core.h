@@ -6,6 +6,8 @@
 
 extern uint32_t _estack;
 void Reset_Handler(void);
+/* Every fault, NMI and unused interrupt: bridge off at the pin (hal_bridge_off), then wait for the
+ * watchdog (boards/common/startup.c). */
 void Default_Handler(void);
 void SysTick_Handler(void);
 

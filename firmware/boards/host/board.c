@@ -11,6 +11,7 @@ size_t host_uart_length;
 rip_pwm host_motor;
 uint32_t host_motor_writes;
 uint32_t host_watchdog_kicks;
+uint32_t host_bridge_offs;
 
 uint32_t hal_time_us(void)
 {
@@ -35,6 +36,12 @@ void hal_motor_apply(rip_pwm pwm)
     host_motor_writes++;
 }
 
+void hal_bridge_off(void)
+{
+    host_motor = (rip_pwm){0, 0};
+    host_bridge_offs++;
+}
+
 int32_t hal_encoder_arm(void) { return 0; }
 int32_t hal_encoder_pendulum(void) { return 0; }
 void hal_watchdog_kick(void) { host_watchdog_kicks++; }
@@ -47,4 +54,5 @@ void host_board_reset(void)
     host_motor = (rip_pwm){0, 0};
     host_motor_writes = 0;
     host_watchdog_kicks = 0;
+    host_bridge_offs = 0;
 }

@@ -47,6 +47,9 @@ void hal_motor_apply(rip_pwm pwm)
     (void)pwm;
 }
 
+/* No bridge: after a fault the firmware goes silent and the host stops on the missing ACTION frame. */
+void hal_bridge_off(void) {}
+
 int32_t hal_encoder_arm(void) { return 0; }
 int32_t hal_encoder_pendulum(void) { return 0; }
 void hal_watchdog_kick(void) { last_kick_ms = milliseconds; }

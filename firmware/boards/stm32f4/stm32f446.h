@@ -16,7 +16,9 @@
 #define RCC_CR_PLLON (1u << 24)
 #define RCC_CR_PLLRDY (1u << 25)
 #define RCC_CSR_LSION (1u << 0)
+#define RCC_CSR_LSIRDY (1u << 1)
 #define RCC_CSR_RMVF (1u << 24)
+#define RCC_CSR_PORRSTF (1u << 27)
 #define RCC_CSR_IWDGRSTF (1u << 29)
 
 #define FLASH_ACR RIP_REG32(0x40023C00u)
@@ -51,6 +53,10 @@
 #define TIM_CR1_CEN (1u << 0)
 #define TIM_CR1_ARPE (1u << 7)
 #define TIM_SR_UIF (1u << 0)
+#define TIM_EGR_UG (1u << 0)
+#define TIM_BDTR_OSSI (1u << 10) /* MOE = 0 drives the outputs to their idle level (OISx = 0: low) */
+#define TIM_BDTR_OSSR (1u << 11)
+#define TIM_BDTR_MOE (1u << 15)
 
 #define USART2_BASE 0x40004400u
 #define USART_SR(u) RIP_REG32((u) + 0x00u)
@@ -69,6 +75,12 @@
 #define IWDG_KR RIP_REG32(0x40003000u)
 #define IWDG_PR RIP_REG32(0x40003004u)
 #define IWDG_RLR RIP_REG32(0x40003008u)
+#define IWDG_SR RIP_REG32(0x4000300Cu) /* PVU, RVU: prescaler / reload update still in progress */
+
+/* Debug MCU: peripherals that stop while the core is halted (RM0390 33.16.4). A stopped TIM1 also disables
+ * its outputs, as if MOE were cleared. */
+#define DBGMCU_APB2_FZ RIP_REG32(0xE004200Cu)
+#define DBGMCU_APB2_FZ_TIM1_STOP (1u << 0)
 
 #define IRQ_USART2 38u
 #define IRQ_TIM6_DAC 54u
