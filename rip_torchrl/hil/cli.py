@@ -147,9 +147,9 @@ def main(argv: Sequence[str] | None = None) -> None:
             f"{args.episodes} episodes"
         )
         print(format_table(aggregate(per_episode), title))
-        header = {"policy": f"firmware-{args.precision}", "board": args.board, "path": str(elf), "plant": env.plant.name,
-                  "env": args.env,
-                  "episodes": args.episodes, "seed": args.seed, "period": env.period,
+        header = {"policy": f"firmware-{args.precision}", "board": args.board, "path": str(elf),
+                  "plant": env.plant.name, "env": args.env, "episodes": args.episodes,
+                  "seed": args.seed, "period": env.period,
                   "link": {"frames_ok": counters.frames_ok, "dropped": counters.dropped}}  # fmt: skip
         write_json(args.out / "metrics.json", metrics_payload(per_episode, trajectory.states[:, 0], header))
         save_trajectories(trajectory, args.out / "trajectories.npz")

@@ -30,7 +30,7 @@ from rip_torchrl.hil.build import PRECISIONS, BuildError, build_image
 from rip_torchrl.hil.constants import firmware_config
 from rip_torchrl.hil.link import DEFAULT_BAUDRATE, LinkError, SerialLink
 from rip_torchrl.hil.loop import HilSession
-from rip_torchrl.hil.protocol import Command, Fault, FaultReport, State, Status, Telemetry
+from rip_torchrl.hil.protocol import Command, CommandMessage, Fault, FaultReport, State, Status, Telemetry
 from rip_torchrl.hil.qemu import QemuFirmware
 
 COLUMNS = ("step", "state", "faults", "sin_theta", "cos_theta", "dtheta", "sin_phi", "cos_phi", "dphi", "u_prev",
@@ -104,16 +104,32 @@ class Recorder:
         plt.close(figure)
 
 
+# The STM32 board boots supervised: a run faults after 100 ms without a frame from the host, so the monitor
+# keeps the link alive and its silence (exit, unplugged cable) stops the motor.
+KEEPALIVE_PERIOD = 0.02  # s
+
+
 def stream_port(link: SerialLink, recorder: Recorder, duration: float, rate: int, arm: bool) -> None:
-    """Ask for telemetry every `rate`-th step (optionally ARM), then record for `duration` s (inf: until Ctrl-C)."""
+    """Ask for telemetry every `rate`-th step (optionally ARM), then record for `duration` s (inf: until
+    Ctrl-C) while sending a PING every KEEPALIVE_PERIOD; DISARM at the end if it armed."""
     recorder(link.command(Command.TELEMETRY, rate))
     if arm:
         recorder(link.command(Command.ARM))
     give_up = time.monotonic() + duration
-    while time.monotonic() < give_up:
-        message = link.receive(timeout=min(0.5, max(0.0, give_up - time.monotonic())))
-        if isinstance(message, Telemetry | FaultReport | Status):
-            recorder(message)
+    next_ping = time.monotonic()
+    try:
+        while time.monotonic() < give_up:
+            if time.monotonic() >= next_ping:
+                link.send(CommandMessage(Command.PING, 0))
+                next_ping += KEEPALIVE_PERIOD
+            message = link.receive(timeout=max(0.0, min(next_ping, give_up) - time.monotonic()))
+            if isinstance(message, Status) and message.accepted:
+                continue  # the PINGs' replies
+            if isinstance(message, Telemetry | FaultReport | Status):
+                recorder(message)
+    finally:
+        if arm:
+            recorder(link.command(Command.DISARM))
 
 
 def stream_qemu(recorder: Recorder, precision: str, steps: int, seed: int, overrides: Sequence[str]) -> float:

@@ -32,7 +32,8 @@ def free_tcp_port() -> int:
         return probe.getsockname()[1]
 
 
-def qemu_command(elf: Path, port: int, extra: Sequence[str] = (), icount: bool = True, board: str = "qemu") -> list[str]:
+def qemu_command(elf: Path, port: int, extra: Sequence[str] = (), icount: bool = True,
+                 board: str = "qemu") -> list[str]:  # fmt: skip
     """The exact QEMU command line for `board`'s image `elf` with its UART on 127.0.0.1:`port`."""
     if board not in MACHINES:
         raise ValueError(f"board = {board!r}: QEMU runs {', '.join(MACHINES)}")
