@@ -167,8 +167,15 @@ static void handle_command(rip_app *app, rip_command command, uint8_t argument)
         app->telemetry_divider = argument;
         accepted = true;
         break;
-    default:
+    default: {
+        /* After a restart the counts start from wherever the rig was: a RESET (with the arm centred and the
+         * pendulum hanging, docs/hardware.md) sets the zero again. Other faults keep the zero: after an
+         * arm-limit fault the arm is at its limit, not centred. */
+        bool rezero = command == RIP_COMMAND_RESET && (app->controller.faults & RIP_FAULT_RESTART);
         accepted = rip_controller_command(&app->controller, command);
+        if (accepted && rezero) {
+            hal_encoders_zero();
+        }
         if (accepted && command == RIP_COMMAND_ARM) {
             app->step = 0;
         }
@@ -176,6 +183,7 @@ static void handle_command(rip_app *app, rip_command command, uint8_t argument)
             hal_motor_apply((rip_pwm){0, 0});
         }
         break;
+    }
     }
     send_status(app, accepted);
 }

@@ -19,13 +19,14 @@ enum {
     RIP_FAULT_DEADLINE = 1u << 1,  /* a control step did not finish within the period */
     RIP_FAULT_WATCHDOG = 1u << 2,  /* the main loop stopped (watchdog expired or reset by it) */
     RIP_FAULT_LINK_LOSS = 1u << 3, /* the host (plant in HIL, or supervisor) went silent */
-    RIP_FAULT_POLICY = 1u << 4     /* the policy returned a non-finite action */
+    RIP_FAULT_POLICY = 1u << 4,    /* the policy returned a non-finite action */
+    RIP_FAULT_RESTART = 1u << 5    /* a reset other than power-on: the encoders' zero is lost (RESET re-zeroes) */
 };
 
 typedef enum {
     RIP_COMMAND_ARM = 1,       /* IDLE -> RUN; refused in FAULT */
     RIP_COMMAND_DISARM = 2,    /* RUN -> IDLE */
-    RIP_COMMAND_RESET = 3,     /* any -> IDLE, clears the latched faults */
+    RIP_COMMAND_RESET = 3,     /* any -> IDLE, clears the latched faults; after RESTART also re-zeroes the encoders */
     RIP_COMMAND_MODE = 4,      /* argument: rip_mode; only outside RUN */
     RIP_COMMAND_PING = 5,      /* keeps a supervised link alive */
     RIP_COMMAND_TELEMETRY = 6  /* argument: send telemetry every n-th step, 0 = off */

@@ -21,6 +21,9 @@ void hal_bridge_off(void);
 /* Raw encoder counts; boards whose plant is on the host (QEMU) return 0 (samples arrive in SENSOR frames). */
 int32_t hal_encoder_arm(void);
 int32_t hal_encoder_pendulum(void);
+/* Count from here: the present positions become arm centred and pendulum hanging (boards whose plant is
+ * on the host do nothing). */
+void hal_encoders_zero(void);
 /* Tell the watchdog the main loop is alive. */
 void hal_watchdog_kick(void);
 

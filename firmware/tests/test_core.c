@@ -407,6 +407,29 @@ static void test_app_boots_into_fault_after_a_watchdog_reset(void)
     CHECK(host_motor.compare == 0);
 }
 
+static void test_reset_after_a_restart_rezeroes_the_encoders_and_no_other_reset_does(void)
+{
+    static rip_app app;
+    host_board_reset();
+    const rip_app_config config = {RIP_BOARD_HOST, RIP_MODE_LOCAL, 0, RIP_MAX_VOLTAGE_V, 1000u, RIP_FAULT_RESTART};
+    rip_app_init(&app, &config);
+    CHECK_INT(app.controller.state, RIP_STATE_FAULT);
+    command(&app, RIP_COMMAND_ARM, 0);
+    CHECK_INT(app.controller.state, RIP_STATE_FAULT); /* no run on a zero that is not the rig's */
+    CHECK_INT(host_encoder_zeros, 0);
+    command(&app, RIP_COMMAND_RESET, 0);
+    CHECK_INT(app.controller.state, RIP_STATE_IDLE);
+    CHECK_INT(host_encoder_zeros, 1);
+    /* An arm-limit fault leaves the arm at its limit: RESET clears it but keeps the zero. */
+    command(&app, RIP_COMMAND_ARM, 0);
+    rip_app_control_step(&app, (int32_t)(1.2f * RIP_ARM_LIMIT_RAD * RIP_COUNTS_PER_REVOLUTION / 6.2831853f),
+                         (int32_t)RIP_COUNTS_PER_REVOLUTION / 2);
+    CHECK_INT(app.controller.faults, RIP_FAULT_ARM_LIMIT);
+    command(&app, RIP_COMMAND_RESET, 0);
+    CHECK_INT(app.controller.state, RIP_STATE_IDLE);
+    CHECK_INT(host_encoder_zeros, 1);
+}
+
 static void test_app_telemetry_rate_and_counters(void)
 {
     static rip_app app;
@@ -448,6 +471,7 @@ int main(void)
     RUN(test_app_faults_on_deadline_and_link_loss);
     RUN(test_supervised_mode_needs_the_host_alive);
     RUN(test_app_boots_into_fault_after_a_watchdog_reset);
+    RUN(test_reset_after_a_restart_rezeroes_the_encoders_and_no_other_reset_does);
     RUN(test_app_telemetry_rate_and_counters);
     printf("core unit tests: %d checks, %d failures\n", unit_checks, unit_failures);
     return unit_failures;

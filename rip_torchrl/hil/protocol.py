@@ -109,6 +109,7 @@ class Fault(enum.IntFlag):
     WATCHDOG = 1 << 2
     LINK_LOSS = 1 << 3
     POLICY = 1 << 4
+    RESTART = 1 << 5
 
 
 class Command(enum.IntEnum):

@@ -121,12 +121,18 @@ TRIGGERS = {
     "stray_interrupt": "ldr r0, =0xE000E100\n movs r1, #1\n str r1, [r0]\n ldr r0, =0xE000E200\n str r1, [r0]",
     # a stack pointer below RAM (the handler must not use it), then a jump into the never-executable system region
     "hard_fault": "ldr r0, =0x1FFFFF00\n mov sp, r0\n ldr r0, =0xE0000101\n bx r0",
+    # the stack 8 bytes above its MPU guard, then 64 bytes pushed: without the guard they would land in .bss
+    "stack_overflow": "ldr r0, =_sstack + 40\n mov sp, r0\n push {r0-r7}\n push {r0-r7}",
 }
 
 
-def assemble(source: str, tmp_path) -> bytes:
-    """Thumb machine code for `source` (interrupts enabled first, an endless loop after), position-independent."""
-    (tmp_path / "trigger.s").write_text(f".syntax unified\n.thumb\ncpsie i\n{source}\n1: b 1b\n.ltorg\n")
+def assemble(source: str, tmp_path, elf) -> bytes:
+    """Thumb machine code for `source` (interrupts enabled first, an endless loop after), position-independent;
+    `_sstack` is the firmware's."""
+    sstack = symbol_addresses(elf, ["_sstack"])["_sstack"]
+    (tmp_path / "trigger.s").write_text(
+        f".syntax unified\n.thumb\n.set _sstack, {sstack:#x}\ncpsie i\n{source}\n1: b 1b\n.ltorg\n"
+    )
     source_file, obj, binary = tmp_path / "trigger.s", tmp_path / "trigger.o", tmp_path / "trigger.bin"
     subprocess.run(["arm-none-eabi-as", "-mcpu=cortex-m4", "-mthumb", "-o", obj, source_file], check=True)
     subprocess.run(["arm-none-eabi-objcopy", "-O", "binary", obj, binary], check=True)
@@ -135,7 +141,7 @@ def assemble(source: str, tmp_path) -> bytes:
 
 @pytest.mark.parametrize("trigger", TRIGGERS)
 def test_a_fault_in_the_run_state_turns_the_bridge_off_at_the_pins(stm32_image, tmp_path, trigger):
-    code = assemble(TRIGGERS[trigger], tmp_path)
+    code = assemble(TRIGGERS[trigger], tmp_path, stm32_image)
     log_path = tmp_path / "qemu.log"
     firmware, gdb = boot_with_gdbstub(stm32_image, log_path)
     handler = symbol_addresses(stm32_image, ["Default_Handler"])["Default_Handler"] & ~1

@@ -21,5 +21,6 @@ SECTIONS
     .bss (NOLOAD) : { _sbss = .; __bss_start__ = .; *(.bss*) *(COMMON) . = ALIGN(4); _ebss = .; __bss_end__ = .; } > RAM
     /* newlib's semihosting libraries (unit-test images only) look for a heap after the stack. */
     .heap (NOLOAD) : { . = ALIGN(8); end = .; __end__ = .; . = . + HEAP_SIZE; __HeapLimit = .; } > RAM
-    .stack (NOLOAD) : { . = ALIGN(8); . = . + STACK_SIZE; _estack = .; __stack = .; } > RAM
+    /* 32-byte aligned: its lowest 32 bytes can be an MPU guard region (rip_stack_guard_init). */
+    .stack (NOLOAD) : { . = ALIGN(32); _sstack = .; . = . + STACK_SIZE; _estack = .; __stack = .; } > RAM
 }

@@ -12,6 +12,7 @@ rip_pwm host_motor;
 uint32_t host_motor_writes;
 uint32_t host_watchdog_kicks;
 uint32_t host_bridge_offs;
+uint32_t host_encoder_zeros;
 
 uint32_t hal_time_us(void)
 {
@@ -42,6 +43,8 @@ void hal_bridge_off(void)
     host_bridge_offs++;
 }
 
+void hal_encoders_zero(void) { host_encoder_zeros++; }
+
 int32_t hal_encoder_arm(void) { return 0; }
 int32_t hal_encoder_pendulum(void) { return 0; }
 void hal_watchdog_kick(void) { host_watchdog_kicks++; }
@@ -55,4 +58,5 @@ void host_board_reset(void)
     host_motor_writes = 0;
     host_watchdog_kicks = 0;
     host_bridge_offs = 0;
+    host_encoder_zeros = 0;
 }

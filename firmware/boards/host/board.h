@@ -14,7 +14,8 @@ extern uint8_t host_uart_out[HOST_UART_CAPACITY];
 extern size_t host_uart_length;
 extern rip_pwm host_motor;
 extern uint32_t host_motor_writes;
-extern uint32_t host_bridge_offs; /* hal_bridge_off calls (the fault handlers' path) */
+extern uint32_t host_bridge_offs;   /* hal_bridge_off calls (the fault handlers' path) */
+extern uint32_t host_encoder_zeros; /* hal_encoders_zero calls */
 extern uint32_t host_watchdog_kicks;
 
 void host_board_reset(void);

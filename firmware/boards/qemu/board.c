@@ -50,12 +50,14 @@ void hal_motor_apply(rip_pwm pwm)
 /* No bridge: after a fault the firmware goes silent and the host stops on the missing ACTION frame. */
 void hal_bridge_off(void) {}
 
+void hal_encoders_zero(void) {}
 int32_t hal_encoder_arm(void) { return 0; }
 int32_t hal_encoder_pendulum(void) { return 0; }
 void hal_watchdog_kick(void) { last_kick_ms = milliseconds; }
 
 int main(void)
 {
+    rip_stack_guard_init();
     UART0_BAUDDIV = 16u; /* QEMU ignores the rate but needs a legal divider (>= 16) */
     UART0_CTRL = 3u;
     qemu_clock_start();

@@ -8,7 +8,7 @@
  * The same image runs in QEMU's netduinoplus2 (STM32F405), which models the USART and TIM2-5 but not the
  * RCC (it reads 0, which silicon never does: HSIRDY is set out of reset), TIM1, TIM6, GPIO, IWDG, PWR or
  * FLASH (writes ignored). The differences are `on_emulator` below: no clock set-up to wait for, TIM2-5
- * counting at QEMU's 1 GHz, and the HIL link timeout of the QEMU board; docs/firmware.md lists them. With
+ * counting at QEMU's 1 GHz, no DBGMCU and no reset flags; docs/firmware.md lists them. With
  * no TIM6 there, only the HIL lock-step mode runs. */
 #include <stdbool.h>
 #include <stdint.h>
@@ -24,7 +24,6 @@
 #define PWM_HZ 20000u
 #define BAUDRATE 115200u
 #define LINK_TIMEOUT_US 100000u          /* supervised mode: 20 periods without a frame from the host */
-#define EMULATOR_LINK_TIMEOUT_US 500000u /* guest time under -icount runs slower than real time (qemu board) */
 #define CLOCK_READY_POLLS 100000u        /* bounded waits: PLL lock ~100 us, LSI start ~40 us */
 #define WATCHDOG_RELOAD 160u             /* LSI 32 kHz / 4 = 8 kHz: 20 ms, four control periods */
 #define SUPPLY_VOLTAGE RIP_MAX_VOLTAGE_V /* H-bridge supply; set it if it is above motor.max_voltage */
@@ -123,6 +122,14 @@ void hal_motor_apply(rip_pwm pwm)
 }
 
 int32_t hal_encoder_arm(void) { return (int32_t)TIM_CNT(TIM2_BASE); }
+
+void hal_encoders_zero(void)
+{
+    TIM_CNT(TIM2_BASE) = 0;
+    TIM_CNT(TIM3_BASE) = 0;
+    pendulum_raw = 0;
+    pendulum_count = 0;
+}
 
 int32_t hal_encoder_pendulum(void)
 {
@@ -291,8 +298,19 @@ static void watchdog_init(void)
 
 int main(void)
 {
+    rip_stack_guard_init();
     on_emulator = RCC_CR == 0u;
-    uint8_t boot_faults = (RCC_CSR & RCC_CSR_IWDGRSTF) ? RIP_FAULT_WATCHDOG : 0u;
+    /* Only a power-on finds the rig where the counts' zero says it is (the user's set-up step); after any
+     * other reset (pin, software, watchdog, brown-out, low-power) it boots into FAULT until a RESET
+     * re-zeroes the encoders. The emulator has no reset flags to read. */
+    uint32_t reset_flags = RCC_CSR;
+    uint8_t boot_faults = 0u;
+    if (reset_flags & RCC_CSR_IWDGRSTF) {
+        boot_faults |= RIP_FAULT_WATCHDOG;
+    }
+    if (!on_emulator && !(reset_flags & RCC_CSR_PORRSTF)) {
+        boot_faults |= RIP_FAULT_RESTART;
+    }
     RCC_CSR |= RCC_CSR_RMVF;
     clocks clock = clock_init();
     peripherals_init(clock);
@@ -301,7 +319,7 @@ int main(void)
         /* Supervised: a host that goes silent while the motor runs (exited, unplugged) faults the run;
          * MODE LOCAL runs without a host (docs/hardware.md). */
         .mode = RIP_MODE_SUPERVISED,
-        .link_timeout_us = on_emulator ? EMULATOR_LINK_TIMEOUT_US : LINK_TIMEOUT_US,
+        .link_timeout_us = LINK_TIMEOUT_US,
         .supply_voltage = SUPPLY_VOLTAGE,
         .pwm_max_compare = (uint16_t)(clock.timer_hz / PWM_HZ),
         .boot_faults = boot_faults,
