@@ -33,12 +33,13 @@ class InstructionCounts:
     policy: list[int]
 
 
-def count_instructions(elf: Path, env: RotaryPendulumEnv, initial_state: torch.Tensor, steps: int) -> InstructionCounts:
-    """Run `steps` HIL steps of `elf` from `initial_state` with the plugin and return the counts."""
+def count_instructions(elf: Path, env: RotaryPendulumEnv, initial_state: torch.Tensor, steps: int,
+                       board: str = "qemu") -> InstructionCounts:  # fmt: skip
+    """Run `steps` HIL steps of `board`'s image `elf` from `initial_state` with the plugin and return the counts."""
     run_make(["plugin"])
     with tempfile.TemporaryDirectory() as workdir:
         out = Path(workdir) / "counts.txt"
-        with QemuFirmware(elf, extra_args=instruction_counter_args(elf, PLUGIN, out)) as firmware:
+        with QemuFirmware(elf, extra_args=instruction_counter_args(elf, PLUGIN, out), board=board) as firmware:
             session = HilSession(firmware.link, firmware.ready, env)
             session.run_episode(initial_state, steps=steps, stop_on_termination=False)
         counts = read_instruction_counts(out)
