@@ -167,6 +167,10 @@ static void handle_command(rip_app *app, rip_command command, uint8_t argument)
         app->telemetry_divider = argument;
         accepted = true;
         break;
+    case RIP_COMMAND_READY:
+        rip_app_send_ready(app);
+        accepted = true;
+        break;
     default: {
         /* After a restart the counts start from wherever the rig was: a RESET (with the arm centred and the
          * pendulum hanging, docs/hardware.md) sets the zero again. Other faults keep the zero: after an

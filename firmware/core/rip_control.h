@@ -29,7 +29,8 @@ typedef enum {
     RIP_COMMAND_RESET = 3,     /* any -> IDLE, clears the latched faults; after RESTART also re-zeroes the encoders */
     RIP_COMMAND_MODE = 4,      /* argument: rip_mode; only outside RUN */
     RIP_COMMAND_PING = 5,      /* keeps a supervised link alive */
-    RIP_COMMAND_TELEMETRY = 6  /* argument: send telemetry every n-th step, 0 = off */
+    RIP_COMMAND_TELEMETRY = 6, /* argument: send telemetry every n-th step, 0 = off */
+    RIP_COMMAND_READY = 7      /* send the READY frame again: a host attaching to a board that booted earlier */
 } rip_command;
 
 typedef enum {
@@ -76,7 +77,7 @@ float rip_clamp_action(float action);
 rip_pwm rip_pwm_from_voltage(float voltage, float supply_voltage, uint16_t max_compare);
 
 void rip_controller_init(rip_controller *controller);
-/* Apply a command (not MODE/PING/TELEMETRY, which the app handles). Returns true if accepted. */
+/* Apply a command (not MODE/PING/TELEMETRY/READY, which the app handles). Returns true if accepted. */
 bool rip_controller_command(rip_controller *controller, rip_command command);
 /* Latch faults: state FAULT, motor off. Returns the bits that were not latched before. */
 uint8_t rip_controller_raise(rip_controller *controller, uint8_t faults);

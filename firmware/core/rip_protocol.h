@@ -6,7 +6,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#define RIP_PROTOCOL_VERSION 1u
+#define RIP_PROTOCOL_VERSION 2u /* 2: COMMAND READY, fault RESTART */
 /* version + type + body + CRC; bodies are at most RIP_MAX_BODY bytes. */
 #define RIP_MAX_BODY 56u
 #define RIP_FRAME_OVERHEAD 4u

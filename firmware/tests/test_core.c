@@ -296,6 +296,15 @@ static void test_app_ready_command_and_lockstep_action(void)
     CHECK_INT(rip_get_u16(frames[0].body + 10), RIP_PERIOD_US);
     CHECK_INT(rip_get_u32(frames[0].body + 4), RIP_CONFIG_ID);
 
+    /* A host attaching later asks for READY again: READY, then the command's STATUS. */
+    host_uart_length = 0;
+    command(&app, RIP_COMMAND_READY, 0);
+    CHECK_INT(sent_frames(frames, 8), 2);
+    CHECK_INT(frames[0].type, RIP_MSG_READY);
+    CHECK_INT(rip_get_u32(frames[0].body + 4), RIP_CONFIG_ID);
+    CHECK_INT(frames[1].type, RIP_MSG_STATUS);
+    CHECK_INT(frames[1].body[3], 1);
+
     host_uart_length = 0;
     command(&app, RIP_COMMAND_ARM, 0);
     CHECK_INT(sent_frames(frames, 8), 1);

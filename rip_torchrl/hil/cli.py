@@ -1,11 +1,14 @@
-"""`rip-hil`: hardware-in-the-loop under QEMU. Builds the firmware (QEMU board, chosen policy precision),
-boots it, runs the Python plant in lock-step with it over the serial link from seeded resets, and writes
-what `rip-eval` writes for a pure-simulation run, plus the raw trajectories:
+"""`rip-hil`: hardware-in-the-loop. Builds the firmware (a board, a policy precision) and boots it in QEMU,
+or attaches to firmware already running on a serial port; runs the Python plant in lock-step with it over
+the serial link from seeded resets, and writes what `rip-eval` writes for a pure-simulation run, plus the
+raw trajectories:
 
     rip-hil --episodes 5 --seed 0 --precision q8 --out outputs/hil plant=seed_rip
     rip-hil --fault-demo                 # drive the arm past its limit: FAULT latched, 0 V
     rip-hil --env sim2real --episodes 20 --precision q8   # the realistic model: parameters, latency per episode
     rip-hil --env stress                 # +-20 % on every parameter, one step of action delay
+    rip-hil --board stm32f4              # the NUCLEO board's own image, in QEMU's netduinoplus2
+    rip-hil --port /dev/ttyACM0          # a board running the firmware (its READY is asked for again)
 
 Output dir: `metrics.json` (Table III metrics, rip-eval's format), `trajectories.png`, `trajectories.npz`
 (states [N, T+1, 5], observations [N, T, 7] as the firmware computed them, actions, voltages, valid,
@@ -18,7 +21,8 @@ latency and delay exactly as `rip-eval env=<the same>` does for the same seed.
 from __future__ import annotations
 
 import argparse
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +38,7 @@ from rip_torchrl.evaluation.report import format_table, metrics_payload
 from rip_torchrl.evaluation.rollout import Trajectories
 from rip_torchrl.hil.build import PRECISIONS, BuildError, build_image
 from rip_torchrl.hil.constants import FirmwareConstants, firmware_config
-from rip_torchrl.hil.link import LinkError
+from rip_torchrl.hil.link import LinkError, SerialLink
 from rip_torchrl.hil.loop import (
     EpisodeConditions,
     HilError,
@@ -43,7 +47,7 @@ from rip_torchrl.hil.loop import (
     seeded_conditions,
     trajectories,
 )
-from rip_torchrl.hil.protocol import Fault, State
+from rip_torchrl.hil.protocol import Board, Fault, Ready, State
 from rip_torchrl.hil.qemu import MACHINES, QemuFirmware
 from rip_torchrl.plant.params import PlantConfigError
 
@@ -65,6 +69,18 @@ def save_trajectories(trajectory: Trajectories, path: Path) -> None:
                  observations=trajectory.observations.numpy(), actions=trajectory.actions.numpy(),
                  voltages=trajectory.voltages.numpy(), valid=trajectory.valid.numpy(),
                  terminated=trajectory.terminated.numpy())  # fmt: skip
+
+
+@contextmanager
+def firmware_link(port: str | None, elf: Path | None, board: str) -> Iterator[tuple[SerialLink, Ready]]:
+    """The link and READY frame of the firmware on `port` (which booted before: READY is asked for again),
+    else of `board`'s image `elf` booted in QEMU."""
+    if port:
+        with SerialLink.open(port) as link:
+            yield link, link.request_ready()
+    else:
+        with QemuFirmware(elf, board=board) as firmware:
+            yield firmware.link, firmware.ready
 
 
 def run_fault_demo(session: HilSession) -> None:
@@ -109,6 +125,9 @@ def main(argv: Sequence[str] | None = None) -> None:
                         help="the firmware board to build and boot: qemu (mps2-an386) or stm32f4, the NUCLEO board's "
                              "own code in QEMU's netduinoplus2")  # fmt: skip
     parser.add_argument("--elf", type=Path, default=None, help="a prebuilt image of --board instead of building one")
+    parser.add_argument("--port", default=None,
+                        help="run against firmware already running on this serial port or pyserial URL "
+                             "(/dev/ttyACM0, socket://host:port) instead of booting QEMU")  # fmt: skip
     parser.add_argument("--out", type=Path, default=Path("outputs/hil"), help="output directory")
     parser.add_argument("--fault-demo", action="store_true", help="show the arm-limit fault path and exit")
     parser.add_argument(
@@ -125,11 +144,13 @@ def main(argv: Sequence[str] | None = None) -> None:
         if args.env != "nominal":
             cfg = compose_config([f"env={args.env}", *args.overrides])
         constants = FirmwareConstants.from_config(cfg)
-        elf = args.elf or build_image(args.board, args.precision, args.policy_dir, args.overrides)
+        elf = None
+        if not args.port:
+            elf = args.elf or build_image(args.board, args.precision, args.policy_dir, args.overrides)
         env = make_base_env(cfg, seed=args.seed)
-        with QemuFirmware(elf, board=args.board) as firmware:
-            check_firmware(firmware.ready, constants)
-            session = HilSession(firmware.link, firmware.ready, env, seed=args.seed)
+        with firmware_link(args.port, elf, args.board) as (link, ready):
+            check_firmware(ready, constants)
+            session = HilSession(link, ready, env, seed=args.seed)
             if args.fault_demo:
                 run_fault_demo(session)
                 return
@@ -139,15 +160,14 @@ def main(argv: Sequence[str] | None = None) -> None:
             for index, (state, condition) in enumerate(zip(initial, conditions, strict=True)):
                 episodes.append(session.run_episode(state, steps=steps, conditions=condition))
                 print(f"episode {index}: {episodes[-1].steps} steps, faults {[f.faults for f in episodes[-1].faults]}")
-            counters = firmware.link.counters
+            counters = link.counters
         trajectory = trajectories(episodes, env.period, steps)
+        where = f"the firmware on {args.port}" if args.port else f"{elf.name} ({args.board}) in QEMU"
         per_episode = trajectory.metrics()
-        title = (
-            f"rip-hil: {elf.name} ({args.board}, {args.precision}) in QEMU on {env.plant.name} ({args.env}), "
-            f"{args.episodes} episodes"
-        )
+        title = f"rip-hil: {where} ({args.precision}) on {env.plant.name} ({args.env}), {args.episodes} episodes"
         print(format_table(aggregate(per_episode), title))
-        header = {"policy": f"firmware-{args.precision}", "board": args.board, "path": str(elf),
+        header = {"policy": f"firmware-{args.precision}", "board": Board(ready.board).name.lower(),
+                  "path": args.port or str(elf),
                   "plant": env.plant.name, "env": args.env, "episodes": args.episodes,
                   "seed": args.seed, "period": env.period,
                   "link": {"frames_ok": counters.frames_ok, "dropped": counters.dropped}}  # fmt: skip

@@ -10,11 +10,13 @@ from typing import TypeVar
 import serial
 
 from rip_torchrl.hil.protocol import (
+    PROTOCOL_VERSION,
     Command,
     CommandMessage,
     FrameDecoder,
     LinkCounters,
     Message,
+    Ready,
     Status,
     encode_frame,
 )
@@ -92,11 +94,22 @@ class SerialLink:
                 self.inbox.clear()
                 message = self.receive(max(0.0, give_up - time.monotonic()))
                 if message is None:
+                    foreign = self.counters.foreign_version
+                    if foreign is not None:
+                        raise LinkError(
+                            f"the firmware speaks protocol version {foreign}, this host version {PROTOCOL_VERSION}: "
+                            "rebuild and flash the firmware (rip-flash)"
+                        )
                     raise LinkError(f"no {kind.__name__} frame within {timeout} s (host counters {self.counters})")
                 self.inbox.append(message)
         finally:
             if keep_others:
                 self.inbox.extendleft(reversed(kept))
+
+    def request_ready(self, timeout: float = 5.0) -> Ready:
+        """Ask for the READY frame again and return it: attach to a board that booted before the host."""
+        self.command(Command.READY, timeout=timeout)
+        return self.wait_for(Ready, timeout)
 
     def command(self, command: Command, argument: int = 0, timeout: float = 5.0) -> Status:
         """Send a command and return the firmware's STATUS reply."""

@@ -14,7 +14,7 @@ import struct
 from dataclasses import dataclass, field
 from typing import ClassVar
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2  # 2: COMMAND READY, fault RESTART (firmware/PROTOCOL.md)
 MAX_BODY = 56
 FRAME_OVERHEAD = 4  # version, type, crc16
 MAX_PAYLOAD = MAX_BODY + FRAME_OVERHEAD
@@ -119,6 +119,7 @@ class Command(enum.IntEnum):
     MODE = 4
     PING = 5
     TELEMETRY = 6
+    READY = 7
 
 
 class Mode(enum.IntEnum):
@@ -288,6 +289,7 @@ class LinkCounters:
     truncated: int = 0  # invalid COBS, shorter than the header, or a body of the wrong size
     oversized: int = 0  # more than MAX_ENCODED bytes before a delimiter
     unknown: int = 0  # unknown type or protocol version
+    foreign_version: int | None = None  # the last other protocol version seen in a frame with a valid CRC
 
     @property
     def dropped(self) -> int:
@@ -333,6 +335,8 @@ class FrameDecoder:
         version, type_, body = payload[0], payload[1], payload[2:-2]
         if version != PROTOCOL_VERSION or type_ not in BODY_SIZES:
             self.counters.unknown += 1
+            if version != PROTOCOL_VERSION:
+                self.counters.foreign_version = version
             return None
         if len(body) != BODY_SIZES[type_]:
             self.counters.truncated += 1

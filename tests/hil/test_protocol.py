@@ -12,6 +12,7 @@ from rip_torchrl.hil.link import LinkError, SerialLink
 from rip_torchrl.hil.protocol import (
     BODY_SIZES,
     MAX_ENCODED,
+    PROTOCOL_VERSION,
     Action,
     CommandMessage,
     FaultReport,
@@ -84,6 +85,15 @@ def test_bad_frames_are_dropped_and_counted_and_the_stream_resynchronises():
     assert (counters.crc_errors, counters.oversized, counters.unknown) == (1, 1, 2)
     assert counters.truncated == 2  # the cut frame and the body of the wrong size
     assert counters.dropped == 6
+
+
+def test_a_firmware_of_another_protocol_version_is_named_rather_than_timed_out():
+    link = SerialLink.open("loop://")
+    link.write_raw(encode_payload(MessageType.READY, bytes(20), version=PROTOCOL_VERSION - 1))
+    old, new = PROTOCOL_VERSION - 1, PROTOCOL_VERSION
+    expected = f"speaks protocol version {old}, this host version {new}: rebuild and flash"
+    with pytest.raises(LinkError, match=expected):
+        link.wait_for(Ready, timeout=0.3)
 
 
 def test_fuzzed_frames_never_pass_with_a_bad_crc():

@@ -3,14 +3,16 @@
 
 It boots supervised and says so in its READY frame; it flies the shipped reference exactly as the QEMU board
 does (same actions, bit for bit); it latches the arm-limit fault with 0 V; a silent host faults a run while
-rip-monitor's keep-alive holds it; the UART's receive interrupt outranks the control tick (read from the
-NVIC); and an NMI, a HardFault or a stray interrupt put the bridge off at the pins: the handler's writes to
-TIM1 and GPIOB, which netduinoplus2 does not model, are read from QEMU's log of unimplemented-device writes.
+rip-monitor's keep-alive holds it; rip-hil attaches over a port to a board that booted earlier; the UART's
+receive interrupt outranks the control tick (read from the NVIC); and an NMI, a HardFault, a stack overflow
+or a stray interrupt put the bridge off at the pins: the handler's writes to TIM1 and GPIOB, which
+netduinoplus2 does not model, are read from QEMU's log of unimplemented-device writes.
 """
 
 from __future__ import annotations
 
 import io
+import json
 import re
 import subprocess
 import time
@@ -19,11 +21,12 @@ import pytest
 import torch
 
 from rip_torchrl.hil.build import build_image
-from rip_torchrl.hil.cli import run_fault_demo, seeded_resets
+from rip_torchrl.hil.cli import main, run_fault_demo, seeded_resets
+from rip_torchrl.hil.link import SerialLink
 from rip_torchrl.hil.loop import HilSession
 from rip_torchrl.hil.monitor import Recorder, stream_port
-from rip_torchrl.hil.protocol import Board, Command, Fault, FaultReport, Mode, State
-from rip_torchrl.hil.qemu import QemuFirmware, free_tcp_port, symbol_addresses
+from rip_torchrl.hil.protocol import Board, Command, Fault, FaultReport, Mode, Ready, State
+from rip_torchrl.hil.qemu import QemuFirmware, free_tcp_port, qemu_command, symbol_addresses
 from tests.hil.gdb_remote import GdbRemote
 
 NVIC_IPR = 0xE000E400
@@ -165,3 +168,23 @@ def test_a_fault_in_the_run_state_turns_the_bridge_off_at_the_pins(stm32_image, 
     assert (TIM1, CCR1, 0) in after and (TIM1, EGR, 1) in after, "compare 0, moved in by an update event"
     assert (GPIOB, BSRR, (1 << 20) | (1 << 21)) in after, "INA (PB4) and INB (PB5) low"
     assert handler <= pc < handler + 16, f"the core must spin in the fault handler (pc {pc:#x})"
+
+
+def test_rip_hil_attaches_over_a_port_to_a_board_that_booted_earlier(stm32_image, tmp_path):
+    """`rip-hil --port` against firmware that sent its READY to an earlier host: it asks for READY again
+    and runs the same lock-step loop (here QEMU serves the board's UART on a TCP port, as a pyserial URL)."""
+    port = free_tcp_port()
+    qemu = subprocess.Popen(qemu_command(stm32_image, port, board="stm32f4"), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        with SerialLink.open(f"socket://127.0.0.1:{port}", connect_timeout=30.0) as earlier_host:
+            earlier_host.wait_for(Ready, timeout=30.0)
+        out = tmp_path / "hil"
+        main(["--port", f"socket://127.0.0.1:{port}", "--episodes", "1", "--out", str(out)])
+    finally:
+        qemu.terminate()
+        qemu.wait(timeout=10)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["board"] == "stm32f4" and metrics["path"] == f"socket://127.0.0.1:{port}"
+    assert metrics["aggregate"]["success"]["rate"] == 1.0
+    assert metrics["link"]["dropped"] == 0
