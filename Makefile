@@ -43,11 +43,14 @@ lint: $(STAMP)
 test: $(STAMP) toolchain lint
 	$(BIN)/python -m pytest -q
 
-# Cross-compiler, newlib and QEMU for the firmware and its tests; installed only when missing (CI runs as root).
-toolchain:
-	@if command -v arm-none-eabi-gcc >/dev/null && command -v qemu-system-arm >/dev/null; then :; else \
+# Cross-compiler, newlib, QEMU and the flashing tools (OpenOCD from Debian, pyOCD from PyPI into the venv) for
+# the firmware, rip-flash and their tests; installed only when missing (CI runs as root).
+toolchain: $(STAMP)
+	@if command -v arm-none-eabi-gcc >/dev/null && command -v qemu-system-arm >/dev/null \
+		&& command -v openocd >/dev/null; then :; else \
 		apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends \
-			gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm; fi
+			gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm openocd; fi
+	@test -x $(BIN)/pyocd || $(BIN)/pip install --quiet pyocd
 
 # Firmware images for QEMU and the STM32F4 board, both policy precisions; prints flash/RAM, fails above budget.
 firmware: $(STAMP) toolchain

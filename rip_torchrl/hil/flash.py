@@ -14,6 +14,7 @@ import argparse
 import shlex
 import shutil
 import subprocess
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -23,8 +24,26 @@ from rip_torchrl.hil.protocol import Board, Ready
 from rip_torchrl.hil.qemu import READY_TIMEOUT, free_tcp_port, qemu_command
 
 OPENOCD_BOARD = "board/st_nucleo_f4.cfg"  # ST-LINK/V2-1 + stm32f4x target, shipped with OpenOCD
-PYOCD_TARGET = "stm32f446retx"
-INSTALL_HINTS = {"openocd": "apt-get install openocd", "pyocd": "pip install pyocd"}
+PYOCD_TARGET = "stm32f446retx"  # not built into pyOCD: its CMSIS pack is installed once (`pyocd pack install`)
+INSTALL_HINTS = {
+    "openocd": "apt-get install openocd (or make toolchain)",
+    "pyocd": "pip install pyocd (or make toolchain)",
+}
+# What each tool prints when no probe answers (OpenOCD 0.12 with ST-LINK, pyOCD 0.47 with -W).
+NO_PROBE = {"openocd": ("open failed", "No ST-LINK", "unable to open"), "pyocd": ("No connected debug probes",)}
+
+
+class FlashError(RuntimeError):
+    """A flashing tool, its configuration or the probe is missing, or the tool failed: one line."""
+
+
+def tool_path(tool: str) -> str:
+    """The tool's executable: on PATH, or beside this Python (pyOCD installed in the project's venv)."""
+    beside_python = Path(sys.executable).parent / tool
+    found = shutil.which(tool) or (str(beside_python) if beside_python.is_file() else None)
+    if found is None:
+        raise FlashError(f"{tool} not found: install it ({INSTALL_HINTS[tool]}) or use --tool")
+    return found
 
 
 def flash_command(tool: str, elf: Path) -> list[str]:
@@ -32,8 +51,45 @@ def flash_command(tool: str, elf: Path) -> list[str]:
     if tool == "openocd":
         return ["openocd", "-f", OPENOCD_BOARD, "-c", f"program {elf} verify reset exit"]
     if tool == "pyocd":
-        return ["pyocd", "flash", "--target", PYOCD_TARGET, str(elf.with_suffix(".hex"))]
-    raise BuildError(f"tool = {tool!r}: expected openocd or pyocd")
+        # -W: fail at once when no probe is connected instead of waiting for one
+        return ["pyocd", "flash", "-W", "--target", PYOCD_TARGET, str(elf.with_suffix(".hex"))]
+    raise FlashError(f"tool = {tool!r}: expected openocd or pyocd")
+
+
+def check_tool(tool: str) -> None:
+    """Before touching a board: the tool runs, and its board or target configuration exists in the installed
+    version (OpenOCD resolves the board script and the interface and target scripts it sources; pyOCD knows
+    the target without a download)."""
+    executable = tool_path(tool)
+    if tool == "openocd":
+        result = subprocess.run([executable, "-f", OPENOCD_BOARD, "-c", "shutdown"], capture_output=True, text=True)
+        if result.returncode != 0:
+            errors = [line for line in result.stderr.splitlines() if "Error" in line] or ["(no error line)"]
+            raise FlashError(f"OpenOCD cannot load {OPENOCD_BOARD} and the scripts it sources: {errors[0].strip()}")
+    else:
+        result = subprocess.run([executable, "list", "--targets"], capture_output=True, text=True)
+        targets = {line.split()[0] for line in result.stdout.splitlines()[2:] if line.strip()}
+        if PYOCD_TARGET not in targets:
+            raise FlashError(
+                f"pyOCD has no target {PYOCD_TARGET} installed: add its CMSIS pack once with "
+                f"`pyocd pack install {PYOCD_TARGET}` (a download), or use --tool openocd"
+            )
+
+
+def run_flash(tool: str, elf: Path) -> None:
+    """Flash `elf`; FlashError with one line when no probe answers or the tool fails."""
+    command = [tool_path(tool), *flash_command(tool, elf)[1:]]
+    print(" ".join(shlex.quote(part) for part in flash_command(tool, elf)), flush=True)
+    result = subprocess.run(command, capture_output=True, text=True)
+    output = result.stdout + result.stderr
+    if result.returncode == 0:
+        print(output.strip().splitlines()[-1] if output.strip() else f"{tool}: done")
+        return
+    if any(marker in output for marker in NO_PROBE[tool]):
+        raise FlashError(f"no debug probe found ({tool}: {next(m for m in NO_PROBE[tool] if m in output)}): "
+                         "connect the board's ST-LINK USB and check its udev permissions")  # fmt: skip
+    errors = [line.strip() for line in output.splitlines() if "rror" in line] or [output.strip()[-200:]]
+    raise FlashError(f"{tool} failed with exit status {result.returncode}: {errors[0]}")
 
 
 def boot_qemu(elf: Path, port: int) -> None:
@@ -81,17 +137,14 @@ def main(argv: Sequence[str] | None = None) -> None:
             print(" ".join(shlex.quote(part) for part in build))
             print(" ".join(shlex.quote(part) for part in run))
             return
+        if args.target == "stm32f4":
+            check_tool(args.tool)
         print(run_make(goals, args.precision, args.policy_dir, args.overrides).strip().splitlines()[-1])
         if args.target == "qemu":
             boot_qemu(elf, args.port or free_tcp_port())
             return
-        if shutil.which(run[0]) is None:
-            raise BuildError(f"{run[0]} not found: install it ({INSTALL_HINTS[run[0]]}) or use --tool")
-        print(" ".join(shlex.quote(part) for part in run), flush=True)
-        result = subprocess.run(run)
-        if result.returncode != 0:
-            raise BuildError(f"{run[0]} failed with exit status {result.returncode} (is the board connected?)")
-    except (BuildError, LinkError, FileNotFoundError) as error:
+        run_flash(args.tool, elf)
+    except (BuildError, FlashError, LinkError, FileNotFoundError) as error:
         raise SystemExit(f"rip-flash: error: {error}") from None
 
 

@@ -1,4 +1,5 @@
-"""The command-line tools: rip-flash (dry run, missing flasher, QEMU boot), rip-monitor (a port, QEMU),
+"""The command-line tools: rip-flash (dry run; with the installed OpenOCD and pyOCD: a missing tool, board
+script or target pack, and no probe, each one line; QEMU boot), rip-monitor (a port, QEMU),
 rip-hil (the fault demo and a short run writing rip-eval's files)."""
 
 from __future__ import annotations
@@ -27,17 +28,43 @@ def test_flash_dry_run_prints_the_exact_commands(capsys):
     assert program == f"openocd -f board/st_nucleo_f4.cfg -c 'program {elf} verify reset exit'"
     flash.main(["--dry-run", "--tool", "pyocd", "--precision", "q8"])
     program = capsys.readouterr().out.strip().splitlines()[1]
-    assert program == f"pyocd flash --target stm32f446retx {image_path('stm32f4', 'q8', '.hex')}"
+    assert program == f"pyocd flash -W --target stm32f446retx {image_path('stm32f4', 'q8', '.hex')}"
     flash.main(["--dry-run", "--target", "qemu", "--port", "5555"])
     program = capsys.readouterr().out.strip().splitlines()[1]
     assert "tcp:127.0.0.1:5555,server=on,wait=on,nodelay=on" in program and "mps2-an386" in program
 
 
-def test_flash_without_the_flasher_is_a_clear_error(qemu_image, monkeypatch):
+@pytest.mark.parametrize("tool", ["openocd", "pyocd"])
+def test_flash_without_the_flasher_is_a_clear_error(monkeypatch, tool):
     which = flash.shutil.which
-    monkeypatch.setattr(flash.shutil, "which", lambda name: None if name == "openocd" else which(name))
-    with pytest.raises(SystemExit, match="openocd not found: install it"):
-        flash.main(["--target", "stm32f4"])
+    monkeypatch.setattr(flash.shutil, "which", lambda name: None if name == tool else which(name))
+    monkeypatch.setattr(flash.sys, "executable", "/nonexistent/bin/python")
+    with pytest.raises(SystemExit, match=f"^rip-flash: error: {tool} not found: install it"):
+        flash.main(["--target", "stm32f4", "--tool", tool])
+
+
+def test_flash_openocd_loads_its_board_scripts_and_names_a_missing_one(monkeypatch):
+    flash.check_tool("openocd")  # the installed OpenOCD resolves board/st_nucleo_f4.cfg and what it sources
+    monkeypatch.setattr(flash, "OPENOCD_BOARD", "board/no_such_board.cfg")
+    with pytest.raises(flash.FlashError, match=r"cannot load board/no_such_board\.cfg.*Can.t find board/no_such_board"):
+        flash.check_tool("openocd")
+
+
+def test_flash_pyocd_without_the_target_pack_prints_the_pack_step():
+    targets = subprocess.run([flash.tool_path("pyocd"), "list", "--targets"], capture_output=True, text=True).stdout
+    if flash.PYOCD_TARGET in targets:
+        pytest.skip("this machine has the stm32f446retx pack installed")
+    with pytest.raises(flash.FlashError, match="add its CMSIS pack once with `pyocd pack install stm32f446retx`"):
+        flash.check_tool("pyocd")
+
+
+@pytest.mark.parametrize("tool", ["openocd", "pyocd"])
+def test_flash_without_a_probe_is_one_line(monkeypatch, capsys, tool):
+    monkeypatch.setattr(flash, "PYOCD_TARGET", "stm32f429xi")  # a built-in target: the probe is what is missing
+    with pytest.raises(SystemExit) as exit_info:
+        flash.main(["--target", "stm32f4", "--tool", tool])
+    message = str(exit_info.value)
+    assert message.startswith(f"rip-flash: error: no debug probe found ({tool}: ") and "\n" not in message
 
 
 def test_flash_qemu_boots_and_monitor_talks_to_it(qemu_image):
