@@ -12,6 +12,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
+import stat
 import tempfile
 from pathlib import Path
 
@@ -74,11 +75,28 @@ class Int8Actor:
         return self.model.act(observation_batch(observation))
 
 
+def _check_private(path: Path) -> None:
+    """PermissionError unless `path` is this user's own directory or regular file, writable by no one else."""
+    info = path.lstat()
+    kind_ok = stat.S_ISDIR(info.st_mode) or stat.S_ISREG(info.st_mode)
+    if not kind_ok:
+        raise PermissionError(f"{path}: not a plain directory or file; refusing to load compiled policies from it")
+    if info.st_uid != os.getuid():
+        raise PermissionError(f"{path}: owned by uid {info.st_uid}, not this user ({os.getuid()}); refusing to load it")
+    if info.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        raise PermissionError(
+            f"{path}: writable by others (mode {stat.S_IMODE(info.st_mode):04o}); refusing to load compiled "
+            f"policies from it (remove it, or set {CACHE_DIR_ENV} to a private directory)"
+        )
+
+
 class CActor:
     """A generated C policy compiled with host gcc (-O2 -ffp-contract=off) and called through ctypes.
 
-    The library is cached under `$RIP_TORCHRL_CACHE` (default: the system temp dir) by the sha256 of
-    the source, the header and the flags, so a changed file is always rebuilt.
+    The library is cached under `$RIP_TORCHRL_CACHE` (default: `rip_torchrl_cactor_<uid>` in the system
+    temp dir) by the sha256 of the source, the header and the flags, so a changed file is always rebuilt.
+    Loading a library runs its constructors, so one is loaded only from a directory and a file this user owns
+    and no one else can write (PermissionError otherwise): nothing planted in a shared temp dir runs.
     """
 
     def __init__(self, c_source_path: str | Path, cache_dir: str | Path | None = None) -> None:
@@ -87,10 +105,14 @@ class CActor:
         digest = hashlib.sha256()
         for part in (self.path.read_bytes(), header.read_bytes(), " ".join(HOST_FLAGS).encode()):
             digest.update(hashlib.sha256(part).digest())
-        cache = Path(cache_dir or os.environ.get(CACHE_DIR_ENV) or Path(tempfile.gettempdir()) / "rip_torchrl_cactor")
-        cache.mkdir(parents=True, exist_ok=True)
+        default = Path(tempfile.gettempdir()) / f"rip_torchrl_cactor_{os.getuid()}"
+        cache = Path(cache_dir or os.environ.get(CACHE_DIR_ENV) or default)
+        cache.mkdir(mode=0o700, parents=True, exist_ok=True)
+        _check_private(cache)
         self.library_path = cache / f"{self.path.stem}_{digest.hexdigest()[:20]}.so"
-        if not self.library_path.is_file():
+        if self.library_path.exists():
+            _check_private(self.library_path)
+        else:
             # Build under a private name, then rename: concurrent users never load a half-written library.
             partial = cache / f".{self.library_path.name}.{os.getpid()}.tmp"
             build_shared_library(self.path, partial)

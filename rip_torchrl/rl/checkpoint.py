@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import pickle
 from pathlib import Path
 from typing import Any
 
@@ -30,11 +31,22 @@ def atomic_save(payload: Any, path: Path) -> None:
 
 
 def load(path: Path) -> dict[str, Any]:
-    """A checkpoint dict, with an error naming the file if it is missing or unreadable."""
+    """A checkpoint dict, with an error naming the file if it is missing or unreadable.
+
+    Read with `weights_only=True`: tensors, numbers, strings and containers only. A file whose pickle asks
+    for anything else (a function to call, a class to build) is refused before any of it runs, so a `.pt`
+    from elsewhere cannot execute code here."""
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"{path}: no such checkpoint file")
     try:
-        return torch.load(path, map_location="cpu", weights_only=False)
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as error:
+        if "This file can still be loaded" in str(error):  # torch's words for a pickle asking for globals
+            raise CheckpointError(
+                f"{path}: not a checkpoint this project wrote (its pickle asks to build objects or call "
+                "functions); refusing to load it"
+            ) from None
+        raise CheckpointError(f"{path}: cannot read checkpoint (not a torch file)") from None
     except Exception as error:  # torch.load raises many types for a corrupt file
         raise CheckpointError(f"{path}: cannot read checkpoint ({type(error).__name__}: {error})") from None

@@ -1,6 +1,9 @@
 """Generated C: the header's API, parity with PyTorch and the integer reference, Cortex-M4 builds, determinism."""
 
+import os
 import re
+import stat
+import tempfile
 
 import numpy as np
 import pytest
@@ -96,3 +99,25 @@ def test_regenerating_from_the_same_checkpoint_gives_byte_identical_files(tmp_pa
     )
     for name in (*C_FILES, "actor_int8.json", "actor.onnx", "actor_int8_qdq.onnx"):
         assert (tmp_path / name).read_bytes() == (exported / name).read_bytes(), f"{name} differs on re-export"
+
+
+def test_compiled_policies_load_only_from_a_private_cache(tmp_path, exported, monkeypatch):
+    """A library is loaded (its constructors run) only from a directory and a file this user owns and no one
+    else can write: a `.so` planted in a shared temp dir under the expected name is never loaded."""
+    monkeypatch.delenv("RIP_TORCHRL_CACHE", raising=False)
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    actor = CActor(exported / FLOAT_SOURCE_NAME)
+    default = tmp_path / f"rip_torchrl_cactor_{os.getuid()}"
+    assert actor.library_path.parent == default and stat.S_IMODE(default.stat().st_mode) == 0o700
+
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o777)
+    with pytest.raises(PermissionError, match=f"{shared}: .*writable by others"):
+        CActor(exported / FLOAT_SOURCE_NAME, cache_dir=shared)
+
+    if os.getuid() != 0:
+        pytest.skip("planting another user's file needs root")
+    os.chown(actor.library_path, 65534, 65534)
+    with pytest.raises(PermissionError, match=f"{actor.library_path}: owned by uid 65534"):
+        CActor(exported / FLOAT_SOURCE_NAME)
