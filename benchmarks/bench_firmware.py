@@ -1,5 +1,6 @@
 """Firmware footprint and cost: flash and RAM per image, instructions per control step and per
-rip_policy_act on the Cortex-M4 (QEMU mps2-an386 with the counting plugin firmware/tools/insn_count.c).
+rip_policy_act on the Cortex-M4 (QEMU with the counting plugin firmware/tools/insn_count.c): the qemu board
+on mps2-an386, and the stm32f4 board's own image on netduinoplus2 (its UART ring and interrupt included).
 
     python benchmarks/bench_firmware.py [--steps 200] [--update BENCHMARKS.md]
 
@@ -23,7 +24,10 @@ from rip_torchrl.hil.constants import firmware_config
 from rip_torchrl.hil.profile import count_instructions
 
 SIZE_LINE = re.compile(r"build/(\w+)-(f32|q8)/firmware\.elf: flash (\d+) B \(budget \d+\), RAM (\d+) B")
-MACHINE = "QEMU 7.2 mps2-an386 (Cortex-M4F), instruction-count plugin"
+MACHINES = {
+    "qemu": "QEMU 7.2 mps2-an386 (Cortex-M4F), instruction-count plugin",
+    "stm32f4": "QEMU 7.2 netduinoplus2 (STM32F405, Cortex-M4F), instruction-count plugin",
+}
 
 
 def main() -> None:
@@ -42,16 +46,17 @@ def main() -> None:
             rows.append(f"| {target} image, {precision} policy ({policy}) | `make firmware` | flash {int(flash):,} B "
                         f"(goal <= 32,768), RAM {int(ram):,} B incl. 2 KB stack (goal <= 8,192) | arm-none-eabi-gcc "
                         f"12.2 | {today()} | {commit()} |")  # fmt: skip
-        counts = count_instructions(image_path("qemu", precision), env, start, args.steps)
-        for name, values, what in (
-            ("step", counts.acting_step, "control step in RUN (observation, policy, safety, ACTION + TELEMETRY)"),
-            ("policy", counts.policy, "rip_policy_act"),
-        ):
-            median = sorted(values)[len(values) // 2]
-            goal = " (goal <= 25,000)" if name == "step" else ""
-            rows.append(f"| {what}, {precision} ({policy}) | `make bench-firmware` | {median:,} "
-                        f"instructions ({min(values):,}-{max(values):,}), N={len(values)}{goal} | {MACHINE} | "
-                        f"{today()} | {commit()} |")  # fmt: skip
+        for board, machine in MACHINES.items():
+            counts = count_instructions(image_path(board, precision), env, start, args.steps, board=board)
+            for name, values, what in (
+                ("step", counts.acting_step, "control step in RUN (observation, policy, safety, ACTION + TELEMETRY)"),
+                ("policy", counts.policy, "rip_policy_act"),
+            ):
+                median = sorted(values)[len(values) // 2]
+                goal = " (goal <= 25,000)" if name == "step" else ""
+                rows.append(f"| {board} board: {what}, {precision} ({policy}) | `make bench-firmware` | {median:,} "
+                            f"instructions ({min(values):,}-{max(values):,}), N={len(values)}{goal} | {machine} | "
+                            f"{today()} | {commit()} |")  # fmt: skip
     print("\n".join(rows))
     if args.update:
         replace_block(args.update, "bench-firmware", rows)
