@@ -9,6 +9,7 @@ A parameter whose bins differ widely is one the policy does not cope with across
 from __future__ import annotations
 
 import argparse
+import itertools
 
 import torch
 
@@ -48,7 +49,7 @@ def main() -> None:
             continue
         edges = torch.linspace(low, high + 1e-9, args.bins + 1)
         cells = []
-        for left, right in zip(edges[:-1], edges[1:], strict=True):
+        for left, right in itertools.pairwise(edges.tolist()):
             inside = (column >= left) & (column < right)
             rate = f"{success[inside].float().mean():.0%}" if inside.any() else "-"
             cells.append(f"[{left:+.2f},{right:+.2f}) {rate} of {int(inside.sum())}")
