@@ -5,6 +5,8 @@
 #   POLICY_DIR=<dir>         where rip_policy.h and the sources are (default: ../export/reference if it
 #                            holds them, else sources generated from a randomly initialised actor)
 #   CONFIG="plant=... ..."   Hydra overrides the constants header is generated from (on top of env=sim2real)
+#   ARM_ENCODER_SIGN=-1      stm32f4: count the arm encoder the other way (a reversed channel; docs/hardware.md)
+#   PENDULUM_ENCODER_SIGN=-1 stm32f4: the same for the pendulum encoder
 PYTHON ?= ../.venv/bin/python
 PRECISION ?= f32
 CONFIG ?=
@@ -18,6 +20,15 @@ else ifeq ($(PRECISION),q8)
 else
 $(error PRECISION=$(PRECISION): expected f32 or q8)
 endif
+ARM_ENCODER_SIGN ?= 1
+PENDULUM_ENCODER_SIGN ?= 1
+ifeq ($(filter 1 -1,$(ARM_ENCODER_SIGN)),)
+$(error ARM_ENCODER_SIGN=$(ARM_ENCODER_SIGN): expected 1 or -1)
+endif
+ifeq ($(filter 1 -1,$(PENDULUM_ENCODER_SIGN)),)
+$(error PENDULUM_ENCODER_SIGN=$(PENDULUM_ENCODER_SIGN): expected 1 or -1)
+endif
+BOARD_FLAGS := -DRIP_ARM_ENCODER_SIGN=$(ARM_ENCODER_SIGN) -DRIP_PENDULUM_ENCODER_SIGN=$(PENDULUM_ENCODER_SIGN)
 
 ifeq ($(origin POLICY_DIR),undefined)
 ifneq ($(wildcard $(REFERENCE_DIR)/rip_policy.h),)
@@ -54,7 +65,7 @@ HOST_DIR := $(BUILD)/host-$(PRECISION)
 .PHONY: all qemu stm32f4 host-test qemu-test check harnesses plugin clean FORCE
 
 # Each build directory remembers what it was built from; a different policy or config rebuilds it.
-BUILD_KEY := $(abspath $(POLICY_DIR)) $(PRECISION) $(CONFIG)
+BUILD_KEY := $(abspath $(POLICY_DIR)) $(PRECISION) $(CONFIG) $(BOARD_FLAGS)
 .PRECIOUS: %/build.key
 %/build.key: FORCE
 	@mkdir -p $(@D)
@@ -90,7 +101,7 @@ $(QEMU_DIR)/firmware.elf: $(CORE) boards/qemu/board.c boards/qemu/clock.c boards
 
 $(STM32_DIR)/firmware.elf: $(CORE) boards/stm32f4/board.c boards/common/startup.c $(STM32_DIR)/rip_policy.o $(CONSTANTS) $(STM32_DIR)/build.key $(wildcard core/*.h boards/common/* boards/stm32f4/*.h)
 	@mkdir -p $(@D)
-	$(ARM_CC) $(ARM_FLAGS) $(INCLUDES) $(ARM_LINK) -Tboards/stm32f4/stm32f446re.ld -o $@ \
+	$(ARM_CC) $(ARM_FLAGS) $(BOARD_FLAGS) $(INCLUDES) $(ARM_LINK) -Tboards/stm32f4/stm32f446re.ld -o $@ \
 		$(CORE) boards/stm32f4/board.c boards/common/startup.c $(STM32_DIR)/rip_policy.o \
 		--specs=nano.specs --specs=nosys.specs -lm -Wl,-Map=$(@:.elf=.map)
 

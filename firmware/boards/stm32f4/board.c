@@ -28,6 +28,14 @@
 #define WATCHDOG_RELOAD 160u             /* LSI 32 kHz / 4 = 8 kHz: 20 ms, four control periods */
 #define SUPPLY_VOLTAGE RIP_MAX_VOLTAGE_V /* H-bridge supply; set it if it is above motor.max_voltage */
 #define RING_SIZE 256u
+/* +1 or -1 per encoder (make ARM_ENCODER_SIGN=-1 ...): which way a channel counts depends on the wiring; the
+ * first power-up check in docs/hardware.md shows it. */
+#ifndef RIP_ARM_ENCODER_SIGN
+#define RIP_ARM_ENCODER_SIGN 1
+#endif
+#ifndef RIP_PENDULUM_ENCODER_SIGN
+#define RIP_PENDULUM_ENCODER_SIGN 1
+#endif
 /* The UART's receive interrupt outranks the control tick: a control step lasts several byte times at
  * 115200 baud and the USART holds one byte, so a lower priority would lose host commands (DISARM too).
  * The main loop masks only the tick (BASEPRI) while it handles a command or a HIL step. */
@@ -121,7 +129,7 @@ void hal_motor_apply(rip_pwm pwm)
     }
 }
 
-int32_t hal_encoder_arm(void) { return (int32_t)TIM_CNT(TIM2_BASE); }
+int32_t hal_encoder_arm(void) { return RIP_ARM_ENCODER_SIGN * (int32_t)TIM_CNT(TIM2_BASE); }
 
 void hal_encoders_zero(void)
 {
@@ -135,7 +143,7 @@ int32_t hal_encoder_pendulum(void)
 {
     /* TIM3 is 16 bits: extend it by the signed difference since the last reading (read every period). */
     uint16_t raw = (uint16_t)TIM_CNT(TIM3_BASE);
-    pendulum_count += (int16_t)(raw - pendulum_raw);
+    pendulum_count += RIP_PENDULUM_ENCODER_SIGN * (int16_t)(raw - pendulum_raw);
     pendulum_raw = raw;
     /* Hanging at power-on is phi = pi: half a revolution from upright. */
     return pendulum_count + (int32_t)(RIP_COUNTS_PER_REVOLUTION / 2u);
