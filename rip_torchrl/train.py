@@ -51,6 +51,7 @@ from rip_torchrl.rl.agents import (
 )
 from rip_torchrl.rl.averaging import AveragedActor
 from rip_torchrl.rl.n_step import NStepTransitions
+from rip_torchrl.rl.run_directory import RunDirectoryError, RunLock, check_resume_overrides, truncate_csv_logs
 from rip_torchrl.rl.settings import CollectorConfig, Settings
 from rip_torchrl.rl.smoothness import make_smoothness_penalty
 from rip_torchrl.task.reset import UprightCurriculum
@@ -165,6 +166,11 @@ def evaluate(env: TransformedEnv, actor, seed: int) -> tuple[float, float]:
     return returns.mean().item(), success.float().mean().item()
 
 
+def next_multiple(frames: int, every: int) -> int:
+    """The first multiple of `every` after `frames`."""
+    return (frames // every + 1) * every
+
+
 def run_directory(cfg: DictConfig) -> tuple[Path, DictConfig]:
     """The run directory and its config: Hydra's output dir, or the one named by `resume`.
 
@@ -176,17 +182,29 @@ def run_directory(cfg: DictConfig) -> tuple[Path, DictConfig]:
     run_dir = Path(cfg.resume)
     saved = run_dir / ".hydra" / "config.yaml"
     if not saved.is_file():
-        raise FileNotFoundError(f"resume = {cfg.resume}: not a run directory ({saved} is missing)")
+        raise RunDirectoryError(f"resume = {cfg.resume}: not a run directory ({saved} is missing)")
+    if not (run_dir / LAST_CHECKPOINT).is_file():
+        raise RunDirectoryError(
+            f"resume = {cfg.resume}: no {LAST_CHECKPOINT} there (the run never checkpointed); start a new run instead"
+        )
     resumed = OmegaConf.load(saved)
     overrides = [o for o in HydraConfig.get().overrides.task if not o.startswith(("resume=", "hydra."))]
+    choices = OmegaConf.load(run_dir / ".hydra" / "hydra.yaml").hydra.runtime.choices
+    check_resume_overrides(run_dir, overrides, resumed, choices)
     resumed = OmegaConf.merge(resumed, OmegaConf.from_dotlist([o.lstrip("+") for o in overrides]))
     resumed.resume = str(run_dir)
     return run_dir, resumed
 
 
 def train(cfg: DictConfig) -> str:
-    """Train until the seed's criterion, max episodes or max frames; returns why it stopped."""
+    """Train until the seed's criterion, max episodes or max frames; returns why it stopped. The run
+    directory is locked for the run's duration."""
     run_dir, cfg = run_directory(cfg)
+    with RunLock(run_dir):
+        return _train(cfg, run_dir)
+
+
+def _train(cfg: DictConfig, run_dir: Path) -> str:
     settings = Settings.from_config(cfg)
     # The networks are small: one intra-op thread is fastest, and more threads
     # spin against each other on a loaded 2-core machine (40x slower updates).
@@ -204,7 +222,7 @@ def train(cfg: DictConfig) -> str:
 
     last = run_dir / LAST_CHECKPOINT
     saved_average = None
-    if cfg.resume and last.is_file():
+    if cfg.resume:
         state = checkpoint.load(last)
         loss.load_state_dict(state["loss"])
         actor_optimizer.load_state_dict(state["actor_optimizer"])
@@ -214,6 +232,8 @@ def train(cfg: DictConfig) -> str:
         torch.set_rng_state(state["torch_rng"])
         env.base_env.set_seed(int(state["env_seed"]))
         saved_average = state.get("actor")
+        # Rows logged after the checkpoint were lost with the process that wrote them; they come again.
+        truncate_csv_logs(run_dir / "logs", progress.frames)
     # Made after loading, so that a checkpoint without the average (older runs) starts it at the trained actor.
     averaged_actor = AveragedActor(actor, settings.algo.actor_average_tau)
     if saved_average is not None:
@@ -263,9 +283,11 @@ def train(cfg: DictConfig) -> str:
     )
     started, frames_at_start = time.perf_counter(), progress.frames
     tick, last_log = started, (started, progress.frames)
-    next_eval = progress.frames + settings.train.eval_every_frames
-    next_checkpoint = progress.frames + settings.train.checkpoint_every_frames
-    next_log = progress.frames + settings.logger.log_every_frames
+    # On absolute multiples of each interval, so a resumed run evaluates, checkpoints and logs at the frames an
+    # uninterrupted one would (a run preempted more often than it evaluates still evaluates).
+    next_eval = next_multiple(progress.frames, settings.train.eval_every_frames)
+    next_checkpoint = next_multiple(progress.frames, settings.train.checkpoint_every_frames)
+    next_log = next_multiple(progress.frames, settings.logger.log_every_frames)
     losses: dict[str, Tensor] = {}
     returns_since_log: list[float] = []
     reason = ""
@@ -308,7 +330,7 @@ def train(cfg: DictConfig) -> str:
         tick = now
         window_mean = progress.window_mean(settings.train.window)
         if progress.frames >= next_eval:
-            next_eval += settings.train.eval_every_frames
+            next_eval = next_multiple(progress.frames, settings.train.eval_every_frames)
             eval_return, progress.last_eval_success = evaluate(eval_env, averaged_actor.module, seed=cfg.seed + 10_000)
             logger.log_scalar("eval/return", eval_return, step=progress.frames)
             logger.log_scalar("eval/success_rate", progress.last_eval_success, step=progress.frames)
@@ -318,7 +340,7 @@ def train(cfg: DictConfig) -> str:
                 save_actor(run_dir / BEST_CHECKPOINT)
         steps_per_second = (progress.frames - frames_at_start) / (time.perf_counter() - started)
         if progress.frames >= next_log:
-            next_log += settings.logger.log_every_frames
+            next_log = next_multiple(progress.frames, settings.logger.log_every_frames)
             for name, value in losses.items():
                 logger.log_scalar(f"train/{name}", value.item(), step=progress.frames)
             if returns_since_log:
@@ -349,7 +371,7 @@ def train(cfg: DictConfig) -> str:
         elif interrupted:
             reason = "interrupted (SIGINT); resume with resume=" + str(run_dir)
         if reason or progress.frames >= next_checkpoint:
-            next_checkpoint += settings.train.checkpoint_every_frames
+            next_checkpoint = next_multiple(progress.frames, settings.train.checkpoint_every_frames)
             save_last()
         if reason:
             break
@@ -434,7 +456,10 @@ def _in_graph_step(optimizer: torch.optim.Optimizer) -> Callable[[], None]:
 
 @hydra.main(config_path=str(CONFIG_DIR), config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
-    train(cfg)
+    try:
+        train(cfg)
+    except (RunDirectoryError, checkpoint.CheckpointError) as error:
+        raise SystemExit(f"rip-train: error: {error}") from None
 
 
 if __name__ == "__main__":

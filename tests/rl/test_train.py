@@ -99,6 +99,53 @@ def test_killed_run_resumes_with_its_counters(tmp_path):
     assert resumed["updates"] == updates + round(256 * compose_config().collector.updates_per_frame)
 
 
+def _csv_steps(run_dir: Path) -> dict[str, list[int]]:
+    return {str(path.relative_to(run_dir)): [int(row[0]) for row in csv.reader(path.open())]
+            for path in (run_dir / "logs" / "scalars").rglob("*.csv")}  # fmt: skip
+
+
+def test_a_killed_and_resumed_run_logs_each_step_once_and_evaluates_on_schedule(tmp_path):
+    """Killed after its first checkpoint (rows logged after it are lost with the process and logged again),
+    then resumed: every log has strictly increasing steps, and evaluations fall on multiples of
+    eval_every_frames as in an uninterrupted run."""
+    command = _command(tmp_path, "train.max_frames=100000", "train.checkpoint_every_frames=384")
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for_checkpoint(process, tmp_path / "last.pt")
+    deadline = time.monotonic() + 120
+    while max(_csv_steps(tmp_path).get("logs/scalars/train/fps.csv", [0])) <= 384 and time.monotonic() < deadline:
+        time.sleep(0.2)  # a row after the checkpoint
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    result = _run(tmp_path, f"resume={tmp_path}", "train.max_frames=1280")
+    assert result.returncode == 0, result.stderr[-3000:]
+    for name, steps in _csv_steps(tmp_path).items():
+        assert steps == sorted(set(steps)), f"{name}: {steps}"
+    assert _csv_steps(tmp_path)["logs/scalars/eval/return.csv"] == [256, 512, 768, 1024, 1280]
+
+
+def test_resume_without_a_checkpoint_and_a_second_run_in_a_used_directory_are_refused(tmp_path):
+    process = subprocess.Popen(_command(tmp_path, "train.max_frames=100000", "train.checkpoint_every_frames=100000"),
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        _wait_for_checkpoint(process, tmp_path / "logs" / "scalars" / "train" / "fps.csv")
+        second = _run(tmp_path, "train.max_frames=256", timeout=120)
+        assert second.returncode != 0
+        assert second.stderr.strip().splitlines()[-1] == (
+            f"rip-train: error: {tmp_path}: in use by another run (pid {process.pid}); wait for it, or use another "
+            "directory"
+        )
+    finally:
+        process.send_signal(signal.SIGKILL)
+        process.wait()
+    rows_before = _csv_steps(tmp_path)
+    resumed = _run(tmp_path, f"resume={tmp_path}", timeout=120)
+    assert resumed.returncode != 0
+    assert resumed.stderr.strip().splitlines()[-1] == (
+        f"rip-train: error: resume = {tmp_path}: no last.pt there (the run never checkpointed); start a new run instead"
+    )
+    assert _csv_steps(tmp_path) == rows_before, "a refused resume must not touch the run's logs"
+
+
 def test_sigint_writes_a_checkpoint_and_exits_cleanly(tmp_path):
     process = subprocess.Popen(_command(tmp_path, "train.max_frames=100000", "train.checkpoint_every_frames=100000"),
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip

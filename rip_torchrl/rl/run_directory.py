@@ -1,0 +1,124 @@
+"""A training run's directory kept whole: one process at a time, resumes that continue the checkpoint
+exactly (logs cut back to it, no override that changes what it holds)."""
+
+from __future__ import annotations
+
+import errno
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from types import TracebackType
+
+from omegaconf import DictConfig, OmegaConf
+
+LOCK_NAME = ".lock"
+# Overrides a resume refuses: they change the networks, the buffer's contents or their meaning (rewards,
+# observations, the plant), which the checkpoint was made with. Training length, evaluation, logging,
+# learning rates and exploration may change.
+GROUPS_FIXED_BY_A_CHECKPOINT = ("plant", "env", "reward", "algo", "collector", "replay_buffer")
+KEYS_FIXED_BY_A_CHECKPOINT = (
+    "seed",
+    "plant.",
+    "env.",
+    "reward.",
+    "algo.name",
+    "algo.hidden_sizes",
+    "algo.critic_layer_norm",
+    "algo.critic_privileged",
+    "replay_buffer.",
+    "collector.num_envs",
+    "collector.frames_per_batch",
+)
+
+
+class RunDirectoryError(RuntimeError):
+    """The run directory cannot be used as asked: one line naming the directory and why."""
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except OSError as error:
+        return error.errno == errno.EPERM
+    return True
+
+
+class RunLock:
+    """`<run_dir>/.lock` holding the owner's pid while a run uses the directory (context manager).
+
+    A second run in the same directory is refused while the owner lives; a lock left by a killed process
+    (its pid gone) is taken over."""
+
+    def __init__(self, run_dir: Path) -> None:
+        self.path = Path(run_dir) / LOCK_NAME
+
+    def __enter__(self) -> RunLock:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        for _ in range(2):
+            try:
+                descriptor = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                try:
+                    owner = int(self.path.read_text().strip() or 0)
+                except (OSError, ValueError):
+                    owner = 0
+                if owner and owner != os.getpid() and _pid_alive(owner):
+                    raise RunDirectoryError(
+                        f"{self.path.parent}: in use by another run (pid {owner}); wait for it, or use another "
+                        "directory"
+                    ) from None
+                self.path.unlink(missing_ok=True)  # stale: its owner is gone
+                continue
+            with os.fdopen(descriptor, "w") as handle:
+                handle.write(f"{os.getpid()}\n")
+            return self
+        raise RunDirectoryError(f"{self.path}: cannot take the run directory's lock")
+
+    def __exit__(
+        self, kind: type[BaseException] | None, error: BaseException | None, trace: TracebackType | None
+    ) -> None:
+        self.path.unlink(missing_ok=True)
+
+
+def check_resume_overrides(run_dir: Path, overrides: Sequence[str], saved: DictConfig,
+                           saved_choices: Mapping[str, str]) -> None:  # fmt: skip
+    """RunDirectoryError for the first override that changes what `run_dir`'s checkpoint holds: a different
+    config group option than `saved_choices` (the run's Hydra choices), or a different value of a fixed key
+    than `saved` (the run's config). Repeating the run's own values is allowed."""
+    for override in overrides:
+        assignment = override.lstrip("+~")
+        key, _, value = assignment.partition("=")
+        if key in GROUPS_FIXED_BY_A_CHECKPOINT:
+            changes = saved_choices.get(key) != value
+        elif key.startswith(KEYS_FIXED_BY_A_CHECKPOINT):
+            new = OmegaConf.select(OmegaConf.from_dotlist([assignment]), key)
+            changes = OmegaConf.select(saved, key, default=None) != new
+        else:
+            changes = False
+        if changes:
+            raise RunDirectoryError(
+                f"resume = {run_dir}: '{override}' changes what its checkpoint was trained with (networks, replay "
+                "buffer, plant, env or reward); resume without it, or start a new run"
+            )
+
+
+def truncate_csv_logs(log_dir: Path, frames: int) -> int:
+    """Cut every CSV scalar log under `log_dir` back to the rows at or before `frames` (the checkpoint's),
+    so a resumed run writes each later step once. Returns the number of rows removed."""
+    removed = 0
+    for path in sorted(Path(log_dir).rglob("*.csv")):
+        lines = path.read_text().splitlines(keepends=True)
+        kept = [line for line in lines if not line.strip() or _step(line) <= frames]
+        if len(kept) != len(lines):
+            removed += len(lines) - len(kept)
+            temporary = path.with_name(f".{path.name}.tmp")
+            temporary.write_text("".join(kept))
+            os.replace(temporary, path)
+    return removed
+
+
+def _step(line: str) -> float:
+    try:
+        return float(line.split(",", 1)[0])
+    except ValueError:
+        return -1.0  # a header row stays
