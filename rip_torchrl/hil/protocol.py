@@ -265,7 +265,7 @@ def encode_frame(message: Message) -> bytes:
     """The wire bytes of one message: COBS(version, type, body, crc16) + 0x00."""
     try:
         body = struct.pack(message.FORMAT, *_fields(message))
-    except struct.error as error:
+    except (struct.error, OverflowError, TypeError) as error:  # out of range, beyond float32, a missing field
         raise ProtocolError(f"{type(message).__name__}: cannot encode {message}: {error}") from None
     return encode_payload(message.TYPE, body)
 

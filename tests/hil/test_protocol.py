@@ -64,9 +64,27 @@ def test_every_message_round_trips(message):
     assert decoder.counters.frames_ok == 1
 
 
-def test_a_field_out_of_range_is_a_clear_error():
-    with pytest.raises(ProtocolError, match="Sensor"):
-        encode_frame(Sensor(-1, 0, 0))
+@pytest.mark.parametrize(
+    "message",
+    [
+        Sensor(-1, 0, 0),
+        Action(step=0, action=1e300, voltage=0.0, duty=0, state=0, faults=0),  # beyond float32
+        Telemetry(0, None, 0.0, 0.0, 0, 0, 0, 0, 0, 0),  # no observation
+    ],
+    ids=["negative step", "float32 overflow", "missing observation"],
+)
+def test_a_field_out_of_range_is_a_clear_error(message):
+    with pytest.raises(ProtocolError, match=f"^{type(message).__name__}: cannot encode"):
+        encode_frame(message)
+
+
+def test_the_longest_frame_fits_and_one_byte_more_is_oversized():
+    """MAX_ENCODED bytes before the delimiter are a frame; one more is oversized (PROTOCOL.md's limit)."""
+    decoder = FrameDecoder()
+    decoder.feed(b"\x55" * MAX_ENCODED + b"\x00")
+    assert decoder.counters.oversized == 0 and decoder.counters.dropped == 1  # a frame, with a bad CRC
+    decoder.feed(b"\x55" * (MAX_ENCODED + 1) + b"\x00")
+    assert decoder.counters.oversized == 1
 
 
 def test_bad_frames_are_dropped_and_counted_and_the_stream_resynchronises():
