@@ -86,6 +86,8 @@ class RotaryPendulumEnv(EnvBase):
         dtype: torch.dtype = torch.float32,
         seed: int | None = None,
     ) -> None:
+        if any(size < 1 for size in batch_size):
+            raise ValueError(f"batch_size = {tuple(batch_size)}: every dimension must be >= 1")
         super().__init__(batch_size=torch.Size(batch_size), device="cpu")
         if dtype not in (torch.float32, torch.float64):
             raise ValueError(f"dtype = {dtype}: expected torch.float32 or torch.float64")
@@ -291,6 +293,10 @@ class RotaryPendulumEnv(EnvBase):
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict["action"]
         state = tensordict["state"]
+        if action.shape != (*self.batch_size, 1):
+            raise ValueError(
+                f"RotaryPendulumEnv.step: 'action' has shape {list(action.shape)}: expected {[*self.batch_size, 1]}"
+            )
         if not bool(torch.isfinite(action).all()):
             raise ValueError(f"RotaryPendulumEnv.step: 'action' holds a non-finite value: {action.flatten()[:8]}")
         if not bool(torch.isfinite(state).all()):
@@ -310,6 +316,12 @@ class RotaryPendulumEnv(EnvBase):
         next_state, voltage, terminated, reward = self._transition(
             state, applied, action, tensordict["previous_action"], self._coefficients, held_action, held_substeps
         )
+        if not bool(torch.isfinite(next_state).all()):
+            rows = (~torch.isfinite(next_state).all(-1)).reshape(-1).nonzero().flatten()[:4].tolist()
+            raise ValueError(
+                f"RotaryPendulumEnv.step: non-finite next state from a finite one in rows {rows} (a state far "
+                f"outside the plant's range, e.g. {state.reshape(-1, 5)[rows[0]].tolist()})"
+            )
         if self.sensors.ideal:
             angles, velocities = next_state[..., 0:2], next_state[..., 2:4]
         else:

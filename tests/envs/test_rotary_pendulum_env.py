@@ -134,6 +134,30 @@ def test_non_finite_action_or_state_is_an_error_that_names_it():
         env.step(td)
 
 
+def test_an_action_of_the_wrong_shape_is_an_error_that_names_it():
+    env = _env(batch_size=(4,), transformed=False)
+    for shape in [(4,), (4, 1, 1)]:  # (a wrong batch dimension TensorDict itself refuses)
+        td = env.reset()
+        td["action"] = torch.zeros(shape)
+        expected = rf"'action' has shape \[{', '.join(map(str, shape))}\]: expected \[4, 1\]"
+        with pytest.raises(ValueError, match=expected):
+            env.step(td)
+
+
+def test_a_state_the_simulator_cannot_advance_is_an_error_at_that_step():
+    env = _env(batch_size=(2,), transformed=False)
+    td = env.reset()
+    td["action"] = torch.zeros(2, 1)
+    td["state"][1, 3] = 1e20  # finite, but no RK4 step survives it
+    with pytest.raises(ValueError, match="non-finite next state from a finite one"):
+        env.step(td)
+
+
+def test_an_empty_batch_is_a_clear_error():
+    with pytest.raises(ValueError, match=r"batch_size = \(0,\): every dimension must be >= 1"):
+        _env(batch_size=(0,), transformed=False)
+
+
 def test_action_outside_unit_interval_is_clipped():
     env = _env(batch_size=(1,), seed=5, transformed=False)
     td = env.reset()
