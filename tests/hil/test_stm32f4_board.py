@@ -20,7 +20,7 @@ import time
 import pytest
 import torch
 
-from rip_torchrl.hil.build import build_image
+from rip_torchrl.hil.build import REFERENCE_POLICY_DIR, build_image
 from rip_torchrl.hil.cli import main, run_fault_demo, seeded_resets
 from rip_torchrl.hil.link import SerialLink
 from rip_torchrl.hil.loop import HilSession
@@ -58,6 +58,7 @@ def test_boots_supervised_and_sends_ready(stm32, constants):
     assert status.mode == Mode.SUPERVISED and status.state == State.IDLE and status.faults == 0
 
 
+@pytest.mark.skipif(not (REFERENCE_POLICY_DIR / "rip_policy.h").is_file(), reason="export/reference not shipped")
 def test_flies_the_reference_exactly_as_the_qemu_board(hil_config, stm32, qemu_image, plant_env):
     initial = seeded_resets(hil_config, 1, 0)[0]
     stm32_run = HilSession(stm32.link, stm32.ready, plant_env, seed=0).run_episode(initial)
