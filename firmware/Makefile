@@ -41,6 +41,8 @@ POLICY_SOURCE := $(POLICY_DIR)/rip_policy_$(PRECISION).c
 CONFIG_KEY := $(shell printf '%s' "$(CONFIG)" | cksum | cut -d' ' -f1)
 GENERATED := $(BUILD)/generated/$(CONFIG_KEY)
 CONSTANTS := $(GENERATED)/rip_constants.h
+MESSAGES := $(GENERATED)/rip_messages.h
+GENERATED_HEADERS := $(CONSTANTS) $(MESSAGES)
 
 CORE := core/rip_protocol.c core/rip_control.c core/rip_app.c
 INCLUDES := -Icore -I$(GENERATED) -I$(POLICY_DIR)
@@ -81,8 +83,10 @@ harnesses: $(HOST_DIR)/harness $(HOST_DIR)/fuzz $(QEMU_DIR)/harness.elf
 plugin: $(BUILD)/insn_count.so
 check: host-test qemu-test
 
-$(CONSTANTS): ../rip_torchrl/hil/constants.py $(wildcard ../conf/plant/*.yaml) $(wildcard ../conf/env/*.yaml)
-	$(PYTHON) -m rip_torchrl.hil.constants --out $@ $(CONFIG)
+# The plant and sensor constants (from the config) and the protocol table (rip_torchrl/interface), together.
+$(GENERATED_HEADERS) &: ../rip_torchrl/hil/constants.py $(wildcard ../rip_torchrl/interface/*.py) \
+		$(wildcard ../conf/plant/*.yaml) $(wildcard ../conf/env/*.yaml)
+	$(PYTHON) -m rip_torchrl.hil.constants --out $(CONSTANTS) --messages-out $(MESSAGES) $(CONFIG)
 
 # Regenerated when rip-export's generator changes, so the sources always match its current format.
 $(BUILD)/random_policy/rip_policy.h $(BUILD)/random_policy/rip_policy_f32.c $(BUILD)/random_policy/rip_policy_q8.c &: \
@@ -93,13 +97,13 @@ $(BUILD)/random_policy/rip_policy.h $(BUILD)/random_policy/rip_policy_f32.c $(BU
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_FLAGS) $(POLICY_OPTIMIZATION) -I$(POLICY_DIR) -c -o $@ $<
 
-$(QEMU_DIR)/firmware.elf: $(CORE) boards/qemu/board.c boards/qemu/clock.c boards/qemu/vectors.c boards/common/startup.c $(QEMU_DIR)/rip_policy.o $(CONSTANTS) $(QEMU_DIR)/build.key $(wildcard core/*.h boards/common/*)
+$(QEMU_DIR)/firmware.elf: $(CORE) boards/qemu/board.c boards/qemu/clock.c boards/qemu/vectors.c boards/common/startup.c $(QEMU_DIR)/rip_policy.o $(GENERATED_HEADERS) $(QEMU_DIR)/build.key $(wildcard core/*.h boards/common/*)
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_FLAGS) $(INCLUDES) $(ARM_LINK) -Tboards/qemu/mps2_an386.ld -o $@ \
 		$(CORE) boards/qemu/board.c boards/qemu/clock.c boards/qemu/vectors.c boards/common/startup.c \
 		$(QEMU_DIR)/rip_policy.o --specs=nano.specs --specs=nosys.specs -lm -Wl,-Map=$(@:.elf=.map)
 
-$(STM32_DIR)/firmware.elf: $(CORE) boards/stm32f4/board.c boards/common/startup.c $(STM32_DIR)/rip_policy.o $(CONSTANTS) $(STM32_DIR)/build.key $(wildcard core/*.h boards/common/* boards/stm32f4/*.h)
+$(STM32_DIR)/firmware.elf: $(CORE) boards/stm32f4/board.c boards/common/startup.c $(STM32_DIR)/rip_policy.o $(GENERATED_HEADERS) $(STM32_DIR)/build.key $(wildcard core/*.h boards/common/* boards/stm32f4/*.h)
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_FLAGS) $(BOARD_FLAGS) $(INCLUDES) $(ARM_LINK) -Tboards/stm32f4/stm32f446re.ld -o $@ \
 		$(CORE) boards/stm32f4/board.c boards/common/startup.c $(STM32_DIR)/rip_policy.o \
@@ -109,7 +113,7 @@ $(STM32_DIR)/firmware.hex: $(STM32_DIR)/firmware.elf
 	arm-none-eabi-objcopy -O ihex $< $@
 
 # The QEMU board's clock against SysTick, on its own (no core, no policy).
-$(BUILD)/qemu-clock/test_qemu_clock.elf: $(CONSTANTS) tests/test_qemu_clock.c boards/qemu/clock.c boards/qemu/clock.h boards/qemu/vectors.c boards/common/startup.c tests/semihosting.c
+$(BUILD)/qemu-clock/test_qemu_clock.elf: $(GENERATED_HEADERS) tests/test_qemu_clock.c boards/qemu/clock.c boards/qemu/clock.h boards/qemu/vectors.c boards/common/startup.c tests/semihosting.c
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_FLAGS) -Icore -I$(GENERATED) -Iboards/qemu $(ARM_LINK) -Tboards/qemu/mps2_an386.ld \
 		-Wl,--defsym=STACK_SIZE=0x8000 -Wl,--defsym=HEAP_SIZE=0x20000 -o $@ \
@@ -117,14 +121,14 @@ $(BUILD)/qemu-clock/test_qemu_clock.elf: $(CONSTANTS) tests/test_qemu_clock.c bo
 		--specs=rdimon.specs
 
 # Unit-test and harness images: the host board's memory HAL, printf and files through semihosting.
-$(QEMU_DIR)/%.elf: tests/%.c $(CORE) boards/host/board.c boards/qemu/vectors.c boards/common/startup.c $(QEMU_DIR)/rip_policy.o $(CONSTANTS) $(QEMU_DIR)/build.key $(wildcard core/*.h tests/*.h)
+$(QEMU_DIR)/%.elf: tests/%.c $(CORE) boards/host/board.c boards/qemu/vectors.c boards/common/startup.c $(QEMU_DIR)/rip_policy.o $(GENERATED_HEADERS) $(QEMU_DIR)/build.key $(wildcard core/*.h tests/*.h)
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_FLAGS) $(INCLUDES) -Iboards/host -Itests $(ARM_LINK) -Tboards/qemu/mps2_an386.ld \
 		-Wl,--defsym=STACK_SIZE=0x8000 -Wl,--defsym=HEAP_SIZE=0x20000 -o $@ \
 		$< $(CORE) boards/host/board.c boards/qemu/vectors.c boards/common/startup.c tests/semihosting.c \
 		$(QEMU_DIR)/rip_policy.o --specs=rdimon.specs -lm
 
-$(HOST_DIR)/%: tests/%.c $(CORE) boards/host/board.c $(POLICY_SOURCE) $(CONSTANTS) $(HOST_DIR)/build.key $(wildcard core/*.h tests/*.h)
+$(HOST_DIR)/%: tests/%.c $(CORE) boards/host/board.c $(POLICY_SOURCE) $(GENERATED_HEADERS) $(HOST_DIR)/build.key $(wildcard core/*.h tests/*.h)
 	@mkdir -p $(@D)
 	$(HOST_CC) $(COMMON_FLAGS) $(INCLUDES) -Iboards/host -Itests -o $@ $< $(CORE) boards/host/board.c $(POLICY_SOURCE) -lm
 

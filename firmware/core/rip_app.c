@@ -24,26 +24,28 @@ static void send(uint8_t type, const uint8_t *body, size_t length)
 
 static void send_fault(rip_app *app, float arm_angle)
 {
+    const rip_fault_message message = {.faults = app->controller.faults, .step = app->step, .arm_angle = arm_angle};
     uint8_t body[RIP_FAULT_BODY];
-    body[0] = app->controller.faults;
-    rip_put_u32(body + 1, app->step);
-    rip_put_f32(body + 5, arm_angle);
+    rip_fault_pack(&message, body);
     send(RIP_MSG_FAULT, body, sizeof(body));
 }
 
 static void send_status(rip_app *app, bool accepted)
 {
-    uint8_t body[RIP_STATUS_BODY];
     const rip_link_counters *counters = &app->decoder.counters;
-    body[0] = (uint8_t)app->controller.state;
-    body[1] = app->controller.faults;
-    body[2] = (uint8_t)app->mode;
-    body[3] = accepted ? 1u : 0u;
-    rip_put_u32(body + 4, counters->frames_ok);
-    rip_put_u32(body + 8, counters->crc_errors);
-    rip_put_u32(body + 12, counters->truncated);
-    rip_put_u32(body + 16, counters->oversized);
-    rip_put_u32(body + 20, counters->unknown);
+    const rip_status_message message = {
+        .state = (uint8_t)app->controller.state,
+        .faults = app->controller.faults,
+        .mode = (uint8_t)app->mode,
+        .accepted = accepted ? 1u : 0u,
+        .frames_ok = counters->frames_ok,
+        .crc_errors = counters->crc_errors,
+        .truncated = counters->truncated,
+        .oversized = counters->oversized,
+        .unknown = counters->unknown,
+    };
+    uint8_t body[RIP_STATUS_BODY];
+    rip_status_pack(&message, body);
     send(RIP_MSG_STATUS, body, sizeof(body));
 }
 
@@ -55,19 +57,22 @@ static uint16_t dropped_frames(const rip_link_counters *counters)
 
 static void send_telemetry(rip_app *app, const rip_step_output *out, rip_pwm pwm)
 {
-    uint8_t body[RIP_TELEMETRY_BODY];
-    rip_put_u32(body, app->step);
+    rip_telemetry_message message = {
+        .step = app->step,
+        .action = out->action,
+        .voltage = out->voltage,
+        .step_us = app->last_step_us,
+        .state = (uint8_t)app->controller.state,
+        .faults = app->controller.faults,
+        .mode = (uint8_t)app->mode,
+        .direction = pwm.direction,
+        .dropped_frames = dropped_frames(&app->decoder.counters),
+    };
     for (int i = 0; i < RIP_OBSERVATION_DIM; ++i) {
-        rip_put_f32(body + 4 + 4 * i, out->observation[i]);
+        message.observation[i] = out->observation[i];
     }
-    rip_put_f32(body + 32, out->action);
-    rip_put_f32(body + 36, out->voltage);
-    rip_put_u32(body + 40, app->last_step_us);
-    body[44] = (uint8_t)app->controller.state;
-    body[45] = app->controller.faults;
-    body[46] = (uint8_t)app->mode;
-    body[47] = (uint8_t)pwm.direction;
-    rip_put_u16(body + 48, dropped_frames(&app->decoder.counters));
+    uint8_t body[RIP_TELEMETRY_BODY];
+    rip_telemetry_pack(&message, body);
     send(RIP_MSG_TELEMETRY, body, sizeof(body));
 }
 
@@ -91,16 +96,19 @@ void rip_app_init(rip_app *app, const rip_app_config *config)
 
 void rip_app_send_ready(rip_app *app)
 {
+    const rip_ready_message message = {
+        .board = app->board,
+        .policy_kind = RIP_POLICY_KIND,
+        .state = (uint8_t)app->controller.state,
+        .faults = app->controller.faults,
+        .config_id = RIP_CONFIG_ID,
+        .counts_per_revolution = RIP_COUNTS_PER_REVOLUTION,
+        .period_us = RIP_PERIOD_US,
+        .max_voltage = RIP_MAX_VOLTAGE_V,
+        .arm_limit = RIP_ARM_LIMIT_RAD,
+    };
     uint8_t body[RIP_READY_BODY];
-    body[0] = app->board;
-    body[1] = RIP_POLICY_KIND;
-    body[2] = (uint8_t)app->controller.state;
-    body[3] = app->controller.faults;
-    rip_put_u32(body + 4, RIP_CONFIG_ID);
-    rip_put_u16(body + 8, RIP_COUNTS_PER_REVOLUTION);
-    rip_put_u16(body + 10, RIP_PERIOD_US);
-    rip_put_f32(body + 12, RIP_MAX_VOLTAGE_V);
-    rip_put_f32(body + 16, RIP_ARM_LIMIT_RAD);
+    rip_ready_pack(&message, body);
     send(RIP_MSG_READY, body, sizeof(body));
 }
 
@@ -130,13 +138,16 @@ void rip_app_control_step(rip_app *app, int32_t arm_count, int32_t pendulum_coun
     }
     hal_motor_apply(pwm);
     if (app->mode == RIP_MODE_HIL) {
+        const rip_action_message message = {
+            .step = app->step,
+            .action = out.action,
+            .voltage = out.voltage,
+            .duty = (int16_t)(pwm.direction * (int32_t)pwm.compare),
+            .state = (uint8_t)app->controller.state,
+            .faults = app->controller.faults,
+        };
         uint8_t body[RIP_ACTION_BODY];
-        rip_put_u32(body, app->step);
-        rip_put_f32(body + 4, out.action);
-        rip_put_f32(body + 8, out.voltage);
-        rip_put_u16(body + 12, (uint16_t)(int16_t)(pwm.direction * (int32_t)pwm.compare));
-        body[14] = (uint8_t)app->controller.state;
-        body[15] = app->controller.faults;
+        rip_action_pack(&message, body);
         send(RIP_MSG_ACTION, body, sizeof(body));
     }
     if (out.new_faults) {
@@ -200,15 +211,19 @@ void rip_app_receive_byte(rip_app *app, uint8_t byte)
     }
     app->last_heard_us = hal_time_us();
     switch (decoder->type) {
-    case RIP_MSG_COMMAND:
-        handle_command(app, (rip_command)decoder->body[0], decoder->body[1]);
+    case RIP_MSG_COMMAND: {
+        rip_command_message command;
+        rip_command_unpack(decoder->body, &command);
+        handle_command(app, (rip_command)command.command, command.argument);
         break;
+    }
     case RIP_MSG_SENSOR:
         if (app->mode == RIP_MODE_HIL) {
+            rip_sensor_message sensor;
+            rip_sensor_unpack(decoder->body, &sensor);
             /* The host's step number is authoritative: the ACTION reply carries it back. */
-            app->step = rip_get_u32(decoder->body);
-            rip_app_control_step(app, (int32_t)rip_get_u32(decoder->body + 4),
-                                 (int32_t)rip_get_u32(decoder->body + 8));
+            app->step = sensor.step;
+            rip_app_control_step(app, sensor.arm_count, sensor.pendulum_count);
         }
         break;
     default:

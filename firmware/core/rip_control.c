@@ -5,6 +5,10 @@
 #include "rip_policy.h"
 #include "rip_trace.h"
 
+/* The exported policy reads the observation the builder below writes. */
+_Static_assert(RIP_POLICY_OBS_DIM == RIP_OBSERVATION_DIM,
+               "rip_policy.h was exported for another observation width than rip_messages.h: re-export the policy");
+
 float rip_angle_from_count(int32_t count)
 {
     /* The simulator's encoder: angle = floor(angle / resolution) * resolution, in float32. */
@@ -36,13 +40,16 @@ void rip_filter_update(rip_velocity_filter *filter, const float angle[2])
 void rip_build_observation(const float angle[2], const float velocity[2], float previous_action,
                            float observation[RIP_OBSERVATION_DIM])
 {
-    observation[0] = sinf(angle[0]);
-    observation[1] = cosf(angle[0]);
-    observation[2] = velocity[0];
-    observation[3] = sinf(angle[1]);
-    observation[4] = cosf(angle[1]);
-    observation[5] = velocity[1];
-    observation[6] = previous_action;
+    /* Every entry of the observation table is written here: a key added to the table fails this build. */
+    _Static_assert(RIP_OBSERVATION_DIM == 7, "rip_build_observation writes 7 observation entries: "
+                                             "update it for rip_torchrl/interface/observation.py");
+    observation[RIP_OBSERVATION_SIN_ARM_ANGLE] = sinf(angle[0]);
+    observation[RIP_OBSERVATION_COS_ARM_ANGLE] = cosf(angle[0]);
+    observation[RIP_OBSERVATION_ARM_VELOCITY] = velocity[0];
+    observation[RIP_OBSERVATION_SIN_PENDULUM_ANGLE] = sinf(angle[1]);
+    observation[RIP_OBSERVATION_COS_PENDULUM_ANGLE] = cosf(angle[1]);
+    observation[RIP_OBSERVATION_PENDULUM_VELOCITY] = velocity[1];
+    observation[RIP_OBSERVATION_PREVIOUS_ACTION] = previous_action;
 }
 
 float rip_clamp_action(float action)

@@ -1,6 +1,7 @@
 /* The control core: encoder counts -> eq. 16 observation -> policy -> safety -> signed PWM.
  * Portable C99, no heap, no board dependencies. Plant and sensor constants come from the generated
- * rip_constants.h (python -m rip_torchrl.hil.constants), never typed here. */
+ * rip_constants.h (python -m rip_torchrl.hil.constants), never typed here; the observation's layout and
+ * the enumerations come from rip_messages.h (rip_torchrl/interface). */
 #ifndef RIP_CONTROL_H
 #define RIP_CONTROL_H
 
@@ -9,35 +10,8 @@
 
 #include "rip_constants.h"
 
-#define RIP_OBSERVATION_DIM 7
-
-typedef enum { RIP_STATE_IDLE = 0, RIP_STATE_RUN = 1, RIP_STATE_FAULT = 2 } rip_state;
-
-/* Fault bits, latched in the FAULT state until a RESET command. */
-enum {
-    RIP_FAULT_ARM_LIMIT = 1u << 0, /* |arm angle| beyond the hardware travel arm.limit */
-    RIP_FAULT_DEADLINE = 1u << 1,  /* a control step did not finish within the period */
-    RIP_FAULT_WATCHDOG = 1u << 2,  /* the main loop stopped (watchdog expired or reset by it) */
-    RIP_FAULT_LINK_LOSS = 1u << 3, /* the host (plant in HIL, or supervisor) went silent */
-    RIP_FAULT_POLICY = 1u << 4,    /* the policy returned a non-finite action */
-    RIP_FAULT_RESTART = 1u << 5    /* a reset other than power-on: the encoders' zero is lost (RESET re-zeroes) */
-};
-
-typedef enum {
-    RIP_COMMAND_ARM = 1,       /* IDLE -> RUN; refused in FAULT */
-    RIP_COMMAND_DISARM = 2,    /* RUN -> IDLE */
-    RIP_COMMAND_RESET = 3,     /* any -> IDLE, clears the latched faults; after RESTART also re-zeroes the encoders */
-    RIP_COMMAND_MODE = 4,      /* argument: rip_mode; only outside RUN */
-    RIP_COMMAND_PING = 5,      /* keeps a supervised link alive */
-    RIP_COMMAND_TELEMETRY = 6, /* argument: send telemetry every n-th step, 0 = off */
-    RIP_COMMAND_READY = 7      /* send the READY frame again: a host attaching to a board that booted earlier */
-} rip_command;
-
-typedef enum {
-    RIP_MODE_LOCAL = 0,      /* board encoders, no link supervision */
-    RIP_MODE_SUPERVISED = 1, /* board encoders, FAULT when the host is silent for the link timeout */
-    RIP_MODE_HIL = 2         /* encoder counts arrive in SENSOR frames; the host is the plant */
-} rip_mode;
+/* States, faults, commands, modes and RIP_OBSERVATION_DIM: the generated protocol table. */
+#include "rip_messages.h"
 
 /* Filtered finite difference, the same filter as rip_torchrl.plant.sensors.SensorModel:
  * v_k = a v_{k-1} + (1 - a) (angle_k - angle_{k-1}) / Ts, starting at rest on the first sample. */

@@ -7,8 +7,6 @@
 
 #include "rip_control.h"
 
-enum { RIP_BOARD_HOST = 0, RIP_BOARD_QEMU = 1, RIP_BOARD_STM32F4 = 2 };
-
 /* Microseconds since boot, wrapping at 2^32. */
 uint32_t hal_time_us(void);
 /* Queue bytes for the UART; never blocks for longer than the bytes take on the wire. */

@@ -72,20 +72,6 @@ size_t rip_cobs_decode(const uint8_t *data, size_t length, uint8_t *out, size_t 
     return write;
 }
 
-size_t rip_body_size(uint8_t type)
-{
-    switch (type) {
-    case RIP_MSG_READY: return RIP_READY_BODY;
-    case RIP_MSG_SENSOR: return RIP_SENSOR_BODY;
-    case RIP_MSG_ACTION: return RIP_ACTION_BODY;
-    case RIP_MSG_TELEMETRY: return RIP_TELEMETRY_BODY;
-    case RIP_MSG_COMMAND: return RIP_COMMAND_BODY;
-    case RIP_MSG_STATUS: return RIP_STATUS_BODY;
-    case RIP_MSG_FAULT: return RIP_FAULT_BODY;
-    default: return 0;
-    }
-}
-
 size_t rip_frame_encode(uint8_t type, const uint8_t *body, size_t body_length, uint8_t *wire)
 {
     uint8_t payload[RIP_MAX_PAYLOAD];

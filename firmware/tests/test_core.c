@@ -264,17 +264,54 @@ static void send_to_app(rip_app *app, uint8_t type, const uint8_t *body, size_t 
 
 static void command(rip_app *app, uint8_t code, uint8_t argument)
 {
-    const uint8_t body[2] = {code, argument};
+    const rip_command_message message = {.command = code, .argument = argument};
+    uint8_t body[RIP_COMMAND_BODY];
+    rip_command_pack(&message, body);
     send_to_app(app, RIP_MSG_COMMAND, body, sizeof(body));
 }
 
 static void sample(rip_app *app, uint32_t step, float arm_angle, float pendulum_angle)
 {
+    const rip_sensor_message message = {step, count_of(arm_angle), count_of(pendulum_angle)};
     uint8_t body[RIP_SENSOR_BODY];
-    rip_put_u32(body, step);
-    rip_put_u32(body + 4, (uint32_t)count_of(arm_angle));
-    rip_put_u32(body + 8, (uint32_t)count_of(pendulum_angle));
+    rip_sensor_pack(&message, body);
     send_to_app(app, RIP_MSG_SENSOR, body, sizeof(body));
+}
+
+/* The received frames decoded by the generated unpack functions. */
+static rip_ready_message ready_of(const frame *f)
+{
+    rip_ready_message message;
+    rip_ready_unpack(f->body, &message);
+    return message;
+}
+
+static rip_status_message status_of(const frame *f)
+{
+    rip_status_message message;
+    rip_status_unpack(f->body, &message);
+    return message;
+}
+
+static rip_action_message action_of(const frame *f)
+{
+    rip_action_message message;
+    rip_action_unpack(f->body, &message);
+    return message;
+}
+
+static rip_fault_message fault_of(const frame *f)
+{
+    rip_fault_message message;
+    rip_fault_unpack(f->body, &message);
+    return message;
+}
+
+static rip_telemetry_message telemetry_of(const frame *f)
+{
+    rip_telemetry_message message;
+    rip_telemetry_unpack(f->body, &message);
+    return message;
 }
 
 static void start_app(rip_app *app)
@@ -292,40 +329,41 @@ static void test_app_ready_command_and_lockstep_action(void)
     frame frames[8];
     CHECK_INT(sent_frames(frames, 8), 1);
     CHECK_INT(frames[0].type, RIP_MSG_READY);
-    CHECK_INT(rip_get_u16(frames[0].body + 8), RIP_COUNTS_PER_REVOLUTION);
-    CHECK_INT(rip_get_u16(frames[0].body + 10), RIP_PERIOD_US);
-    CHECK_INT(rip_get_u32(frames[0].body + 4), RIP_CONFIG_ID);
+    CHECK_INT(ready_of(&frames[0]).counts_per_revolution, RIP_COUNTS_PER_REVOLUTION);
+    CHECK_INT(ready_of(&frames[0]).period_us, RIP_PERIOD_US);
+    CHECK_INT(ready_of(&frames[0]).config_id, RIP_CONFIG_ID);
+    CHECK_INT(ready_of(&frames[0]).board, RIP_BOARD_HOST);
 
     /* A host attaching later asks for READY again: READY, then the command's STATUS. */
     host_uart_length = 0;
     command(&app, RIP_COMMAND_READY, 0);
     CHECK_INT(sent_frames(frames, 8), 2);
     CHECK_INT(frames[0].type, RIP_MSG_READY);
-    CHECK_INT(rip_get_u32(frames[0].body + 4), RIP_CONFIG_ID);
+    CHECK_INT(ready_of(&frames[0]).config_id, RIP_CONFIG_ID);
     CHECK_INT(frames[1].type, RIP_MSG_STATUS);
-    CHECK_INT(frames[1].body[3], 1);
+    CHECK_INT(status_of(&frames[1]).accepted, 1);
 
     host_uart_length = 0;
     command(&app, RIP_COMMAND_ARM, 0);
     CHECK_INT(sent_frames(frames, 8), 1);
     CHECK_INT(frames[0].type, RIP_MSG_STATUS);
-    CHECK_INT(frames[0].body[0], RIP_STATE_RUN);
-    CHECK_INT(frames[0].body[3], 1);
+    CHECK_INT(status_of(&frames[0]).state, RIP_STATE_RUN);
+    CHECK_INT(status_of(&frames[0]).accepted, 1);
 
     host_uart_length = 0;
     sample(&app, 41, 0.2f, 3.0f);
     CHECK_INT(sent_frames(frames, 8), 1);
     CHECK_INT(frames[0].type, RIP_MSG_ACTION);
-    CHECK_INT(rip_get_u32(frames[0].body), 41);
-    float action = rip_get_f32(frames[0].body + 4);
-    CHECK(action >= -1.0f && action <= 1.0f);
-    CHECK_NEAR(rip_get_f32(frames[0].body + 8), action * RIP_MAX_VOLTAGE_V, 0.0);
-    CHECK_INT((int16_t)rip_get_u16(frames[0].body + 12), host_motor.direction * (int32_t)host_motor.compare);
+    rip_action_message action = action_of(&frames[0]);
+    CHECK_INT(action.step, 41);
+    CHECK(action.action >= -1.0f && action.action <= 1.0f);
+    CHECK_NEAR(action.voltage, action.action * RIP_MAX_VOLTAGE_V, 0.0);
+    CHECK_INT(action.duty, host_motor.direction * (int32_t)host_motor.compare);
 
     host_uart_length = 0;
     command(&app, RIP_COMMAND_MODE, RIP_MODE_LOCAL);
     CHECK_INT(sent_frames(frames, 8), 1);
-    CHECK_INT(frames[0].body[3], 0); /* no mode change while running */
+    CHECK_INT(status_of(&frames[0]).accepted, 0); /* no mode change while running */
 }
 
 static void test_app_faults_on_deadline_and_link_loss(void)
@@ -341,10 +379,10 @@ static void test_app_faults_on_deadline_and_link_loss(void)
     int count = sent_frames(frames, 8);
     CHECK_INT(count, 2);
     CHECK_INT(frames[0].type, RIP_MSG_ACTION);
-    CHECK_NEAR(rip_get_f32(frames[0].body + 8), 0.0, 0.0);
-    CHECK_INT(frames[0].body[14], RIP_STATE_FAULT);
+    CHECK_NEAR(action_of(&frames[0]).voltage, 0.0, 0.0);
+    CHECK_INT(action_of(&frames[0]).state, RIP_STATE_FAULT);
     CHECK_INT(frames[1].type, RIP_MSG_FAULT);
-    CHECK_INT(frames[1].body[0], RIP_FAULT_DEADLINE);
+    CHECK_INT(fault_of(&frames[1]).faults, RIP_FAULT_DEADLINE);
     CHECK(host_motor.compare == 0);
 
     start_app(&app);
@@ -358,7 +396,7 @@ static void test_app_faults_on_deadline_and_link_loss(void)
     rip_app_poll(&app);
     CHECK_INT(sent_frames(frames, 8), 1);
     CHECK_INT(frames[0].type, RIP_MSG_FAULT);
-    CHECK_INT(frames[0].body[0], RIP_FAULT_LINK_LOSS);
+    CHECK_INT(fault_of(&frames[0]).faults, RIP_FAULT_LINK_LOSS);
     CHECK_INT(app.controller.state, RIP_STATE_FAULT);
     CHECK(host_motor.compare == 0);
     /* Latched: ARM is refused until RESET. */
@@ -367,9 +405,9 @@ static void test_app_faults_on_deadline_and_link_loss(void)
     command(&app, RIP_COMMAND_RESET, 0);
     command(&app, RIP_COMMAND_ARM, 0);
     CHECK_INT(sent_frames(frames, 8), 3);
-    CHECK_INT(frames[0].body[3], 0);
-    CHECK_INT(frames[1].body[0], RIP_STATE_IDLE);
-    CHECK_INT(frames[2].body[0], RIP_STATE_RUN);
+    CHECK_INT(status_of(&frames[0]).accepted, 0);
+    CHECK_INT(status_of(&frames[1]).state, RIP_STATE_IDLE);
+    CHECK_INT(status_of(&frames[2]).state, RIP_STATE_RUN);
 }
 
 static void test_supervised_mode_needs_the_host_alive(void)
@@ -458,7 +496,7 @@ static void test_app_telemetry_rate_and_counters(void)
     for (int i = 0; i < count; ++i) {
         if (frames[i].type == RIP_MSG_TELEMETRY) {
             telemetry++;
-            CHECK_INT(rip_get_u16(frames[i].body + 48), 1); /* the garbage frame, counted */
+            CHECK_INT(telemetry_of(&frames[i]).dropped_frames, 1); /* the garbage frame, counted */
         }
     }
     CHECK_INT(telemetry, 2);

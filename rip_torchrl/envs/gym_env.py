@@ -16,7 +16,7 @@ import torch
 
 from rip_torchrl.config import compose_config
 from rip_torchrl.envs.factory import make_env
-from rip_torchrl.envs.transforms import OBSERVATION_DIM
+from rip_torchrl.interface.observation import OBSERVATION_DIM
 
 
 class SwingUpEnv(gymnasium.Env):

@@ -2,7 +2,8 @@
 
     observation = [sin theta, cos theta, dtheta, sin phi, cos phi, dphi, u_prev]
 
-The raw keys (`state`, the measured angles, ...) stay in the tensordict.
+The raw keys (`state`, the measured angles, ...) stay in the tensordict. The order and width are the
+contract of `rip_torchrl.interface.observation`.
 """
 
 from __future__ import annotations
@@ -14,16 +15,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite
 from torchrl.envs import CatTensors, Compose, Transform
 
-OBSERVATION_KEYS = (
-    "sin_arm_angle",
-    "cos_arm_angle",
-    "arm_velocity",
-    "sin_pendulum_angle",
-    "cos_pendulum_angle",
-    "pendulum_velocity",
-    "previous_action",
-)
-OBSERVATION_DIM = len(OBSERVATION_KEYS)
+from rip_torchrl.interface.observation import OBSERVATION_KEYS
 
 
 class AngleSinCos(Transform):

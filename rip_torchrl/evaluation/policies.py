@@ -31,7 +31,7 @@ from torchrl.envs import ExplorationType, TransformedEnv, set_exploration_type
 
 from rip_torchrl.config import ConfigError, build_dataclass
 from rip_torchrl.control.baseline import EnergySwingUpLQR
-from rip_torchrl.envs.transforms import OBSERVATION_DIM
+from rip_torchrl.interface.observation import OBSERVATION_DIM
 from rip_torchrl.rl import checkpoint
 from rip_torchrl.rl.agents import AlgoConfig, make_actor
 

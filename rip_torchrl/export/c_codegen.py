@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rip_torchrl.envs.transforms import OBSERVATION_KEYS
 from rip_torchrl.export.quantize import (
     ACTION_CODE_MAX,
     OUTPUT_CODE_MAX,
@@ -21,6 +20,7 @@ from rip_torchrl.export.quantize import (
     QuantizedMLP,
 )
 from rip_torchrl.export.source import DenseLayer
+from rip_torchrl.interface.observation import OBSERVATION_KEYS
 
 HEADER_NAME = "rip_policy.h"
 FLOAT_SOURCE_NAME = "rip_policy_f32.c"

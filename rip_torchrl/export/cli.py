@@ -28,7 +28,6 @@ from omegaconf import DictConfig, OmegaConf
 
 from rip_torchrl.config import CONFIG_DIR, ConfigError, build_dataclass, to_mapping
 from rip_torchrl.envs.factory import make_env
-from rip_torchrl.envs.transforms import OBSERVATION_KEYS
 from rip_torchrl.evaluation.files import atomic_path, write_json, write_text
 from rip_torchrl.evaluation.policies import ArrayPolicy, Policy, PolicyError
 from rip_torchrl.export import c_codegen
@@ -38,6 +37,7 @@ from rip_torchrl.export.rollouts import closed_loop_observations, closed_loop_su
 from rip_torchrl.export.runtime import INT8_MODEL_NAME, CActor, Int8Actor, OnnxActor
 from rip_torchrl.export.source import ActorSource, load_actor_source, sha256_of
 from rip_torchrl.export.toolchain import ToolchainError, cortex_m4_footprint
+from rip_torchrl.interface.observation import OBSERVATION_KEYS
 from rip_torchrl.plant.params import PlantConfigError
 
 FLOAT_ONNX_NAME = "actor.onnx"

@@ -12,7 +12,7 @@ import torch
 from onnx import helper
 from torch import nn
 
-from rip_torchrl.envs.transforms import OBSERVATION_DIM
+from rip_torchrl.interface.observation import OBSERVATION_DIM
 
 MIN_OPSET = 17
 

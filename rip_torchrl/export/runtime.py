@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 import onnxruntime
 
-from rip_torchrl.envs.transforms import OBSERVATION_DIM
 from rip_torchrl.export.c_codegen import HEADER_NAME
 from rip_torchrl.export.quantize import QuantizedMLP
 from rip_torchrl.export.toolchain import HOST_FLAGS, build_shared_library
+from rip_torchrl.interface.observation import OBSERVATION_DIM
 
 INT8_MODEL_NAME = "actor_int8.json"
 CACHE_DIR_ENV = "RIP_TORCHRL_CACHE"  # where CActor keeps its compiled libraries (default: the temp dir)

@@ -4,6 +4,8 @@ One source of truth: the control period, encoder resolution, voltage range, arm 
 filter of `rip_torchrl.plant.sensors.SensorModel` reach the C core only through this file, never by hand.
 
     python -m rip_torchrl.hil.constants --out firmware/build/qemu/rip_constants.h plant=seed_rip env=sim2real
+
+With `--messages-out`, also the protocol table's `rip_messages.h` (`rip_torchrl.interface.c_messages`).
 """
 
 from __future__ import annotations
@@ -20,6 +22,8 @@ from omegaconf import DictConfig
 
 from rip_torchrl.config import ConfigError, build_dataclass, compose_config, to_mapping
 from rip_torchrl.evaluation.files import write_text
+from rip_torchrl.interface.c_messages import header as messages_header
+from rip_torchrl.interface.messages import PROTOCOL_VERSION
 from rip_torchrl.plant.params import plant_from_mapping
 from rip_torchrl.plant.sensors import SensorModel
 
@@ -147,11 +151,15 @@ def write_header(constants: FirmwareConstants, path: Path) -> None:
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True, help="path of the header to write")
+    parser.add_argument("--messages-out", type=Path, help="also write the protocol table's rip_messages.h here")
     parser.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. plant=qube_servo2")
     args = parser.parse_args(argv)
     constants = FirmwareConstants.from_config(firmware_config(args.overrides))
     write_header(constants, args.out)
     print(f"{args.out}: plant {constants.plant_name}, config id 0x{constants.config_id:08x}")
+    if args.messages_out is not None:
+        write_text(args.messages_out, messages_header())
+        print(f"{args.messages_out}: protocol version {PROTOCOL_VERSION}")
 
 
 if __name__ == "__main__":

@@ -22,7 +22,6 @@ from rip_torchrl.evaluation.rollout import Trajectories
 from rip_torchrl.hil.constants import FirmwareConstants
 from rip_torchrl.hil.link import LinkError, SerialLink
 from rip_torchrl.hil.protocol import (
-    OBSERVATION_DIM,
     Action,
     Command,
     Fault,
@@ -33,6 +32,7 @@ from rip_torchrl.hil.protocol import (
     State,
     Telemetry,
 )
+from rip_torchrl.interface.observation import OBSERVATION_DIM
 from rip_torchrl.plant.dynamics import Coefficients
 
 REPLY_TIMEOUT = 10.0  # s of wall clock per step: only a guard against a dead firmware, never a measurement

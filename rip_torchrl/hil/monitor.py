@@ -32,9 +32,9 @@ from rip_torchrl.hil.link import DEFAULT_BAUDRATE, LinkError, SerialLink
 from rip_torchrl.hil.loop import HilSession
 from rip_torchrl.hil.protocol import Command, CommandMessage, Fault, FaultReport, State, Status, Telemetry
 from rip_torchrl.hil.qemu import QemuFirmware
+from rip_torchrl.interface.observation import OBSERVATION_DIM, OBSERVATION_KEYS
 
-COLUMNS = ("step", "state", "faults", "sin_theta", "cos_theta", "dtheta", "sin_phi", "cos_phi", "dphi", "u_prev",
-           "action", "voltage", "step_us")  # fmt: skip
+COLUMNS = ("step", "state", "faults", *OBSERVATION_KEYS, "action", "voltage", "step_us")
 
 
 def telemetry_row(message: Telemetry) -> str:
@@ -84,14 +84,17 @@ class Recorder:
 
         from rip_torchrl.evaluation.files import atomic_path
 
-        observation = np.array([row.observation for row in self.rows]).reshape(-1, 7)
+        rows = np.array([row.observation for row in self.rows]).reshape(-1, OBSERVATION_DIM)
+        observation = dict(zip(OBSERVATION_KEYS, rows.T, strict=True))
         time_s = np.array([row.step for row in self.rows]) * period
         figure, axes = plt.subplots(3, 1, sharex=True, figsize=(8, 7))
-        axes[0].plot(time_s, np.arctan2(observation[:, 0], observation[:, 1]), label="theta (arm)")
-        axes[0].plot(time_s, np.arctan2(observation[:, 3], observation[:, 4]), label="phi (pendulum)")
+        arm = np.arctan2(observation["sin_arm_angle"], observation["cos_arm_angle"])
+        axes[0].plot(time_s, arm, label="theta (arm)")
+        axes[0].plot(time_s, np.arctan2(observation["sin_pendulum_angle"], observation["cos_pendulum_angle"]),
+                     label="phi (pendulum)")  # fmt: skip
         axes[0].set_ylabel("angle (rad)")
-        axes[1].plot(time_s, observation[:, 2], label="dtheta")
-        axes[1].plot(time_s, observation[:, 5], label="dphi")
+        axes[1].plot(time_s, observation["arm_velocity"], label="dtheta")
+        axes[1].plot(time_s, observation["pendulum_velocity"], label="dphi")
         axes[1].set_ylabel("velocity estimate (rad/s)")
         axes[2].plot(time_s, [row.voltage for row in self.rows])
         axes[2].set_ylabel("voltage (V)")

@@ -3,7 +3,9 @@
 A frame on the wire is COBS(version, type, body, crc16_le) followed by one 0x00 delimiter; the CRC covers
 version, type and body. Every message type has a fixed body size. `FrameDecoder` drops corrupt, truncated,
 oversized and unknown frames and counts them, exactly as the firmware's `rip_frame_decoder` does.
-This module mirrors `firmware/core/rip_protocol.h`; `tests/hil/test_protocol.py` checks both agree.
+The messages and enumerations are built from the protocol table (`rip_torchrl.interface.messages`), the
+one the firmware's generated `rip_messages.h` comes from; the framing mirrors `firmware/core/rip_protocol.c`,
+and `tests/hil/test_protocol.py` checks both agree.
 """
 
 from __future__ import annotations
@@ -14,12 +16,19 @@ import struct
 from dataclasses import dataclass, field
 from typing import ClassVar
 
-PROTOCOL_VERSION = 2  # 2: COMMAND READY, fault RESTART (firmware/PROTOCOL.md)
-MAX_BODY = 56
-FRAME_OVERHEAD = 4  # version, type, crc16
+from rip_torchrl.interface.messages import (
+    ENUMERATION_BY_NAME,
+    FRAME_OVERHEAD,
+    MAX_BODY,
+    MESSAGE_BY_NAME,
+    MESSAGES,
+    PROTOCOL_VERSION,
+    Enumeration,
+    MessageSpec,
+)
+
 MAX_PAYLOAD = MAX_BODY + FRAME_OVERHEAD
 MAX_ENCODED = MAX_PAYLOAD + MAX_PAYLOAD // 254 + 1
-OBSERVATION_DIM = 7
 
 
 class ProtocolError(ValueError):
@@ -87,184 +96,81 @@ def cobs_decode(data: bytes) -> bytes | None:
     return bytes(out)
 
 
-class MessageType(enum.IntEnum):
-    READY = 0x01
-    SENSOR = 0x02
-    ACTION = 0x03
-    TELEMETRY = 0x04
-    COMMAND = 0x05
-    STATUS = 0x06
-    FAULT = 0x07
+def _enumeration(enumeration: Enumeration) -> type[enum.IntEnum]:
+    base = enum.IntFlag if enumeration.flags else enum.IntEnum
+    return base(enumeration.name, [(name, value) for name, value, _ in enumeration.members], module=__name__)
 
 
-class State(enum.IntEnum):
-    IDLE = 0
-    RUN = 1
-    FAULT = 2
+MessageType = enum.IntEnum("MessageType", [(spec.name, spec.code) for spec in MESSAGES], module=__name__)
+State = _enumeration(ENUMERATION_BY_NAME["State"])
+Fault = _enumeration(ENUMERATION_BY_NAME["Fault"])
+Command = _enumeration(ENUMERATION_BY_NAME["Command"])
+Mode = _enumeration(ENUMERATION_BY_NAME["Mode"])
+Board = _enumeration(ENUMERATION_BY_NAME["Board"])
 
 
-class Fault(enum.IntFlag):
-    ARM_LIMIT = 1 << 0
-    DEADLINE = 1 << 1
-    WATCHDOG = 1 << 2
-    LINK_LOSS = 1 << 3
-    POLICY = 1 << 4
-    RESTART = 1 << 5
+class MessageBase:
+    """A message of the table: a frozen dataclass with one attribute per field (a tuple for an array)."""
 
-
-class Command(enum.IntEnum):
-    ARM = 1
-    DISARM = 2
-    RESET = 3
-    MODE = 4
-    PING = 5
-    TELEMETRY = 6
-    READY = 7
-
-
-class Mode(enum.IntEnum):
-    LOCAL = 0
-    SUPERVISED = 1
-    HIL = 2
-
-
-class Board(enum.IntEnum):
-    HOST = 0
-    QEMU = 1
-    STM32F4 = 2
-
-
-@dataclass(frozen=True)
-class Ready:
-    """Firmware -> host once at boot: what the image was built for."""
-
-    board: int
-    policy_kind: int  # 0 float32, 1 int8
-    state: int
-    faults: int
-    config_id: int  # CRC-32 of the generated constants (rip_torchrl.hil.constants)
-    counts_per_revolution: int
-    period_us: int
-    max_voltage: float
-    arm_limit: float
-
-    TYPE: ClassVar[MessageType] = MessageType.READY
-    FORMAT: ClassVar[str] = "<BBBBIHHff"
-
-
-@dataclass(frozen=True)
-class Sensor:
-    """Host -> firmware: raw encoder counts of control step `step` (count = floor(angle / resolution))."""
-
-    step: int
-    arm_count: int
-    pendulum_count: int
-
-    TYPE: ClassVar[MessageType] = MessageType.SENSOR
-    FORMAT: ClassVar[str] = "<Iii"
-
-
-@dataclass(frozen=True)
-class Action:
-    """Firmware -> host: the applied action for the sample of `step`."""
-
-    step: int
-    action: float  # normalized, [-1, 1]; 0 outside RUN
-    voltage: float  # V
-    duty: int  # signed PWM compare value
-    state: int
-    faults: int
-
-    TYPE: ClassVar[MessageType] = MessageType.ACTION
-    FORMAT: ClassVar[str] = "<IffhBB"
-
-
-@dataclass(frozen=True)
-class Telemetry:
-    """Firmware -> host every n-th step (Command.TELEMETRY sets n)."""
-
-    step: int
-    observation: tuple[float, ...]
-    action: float
-    voltage: float
-    step_us: int  # duration of the previous control step on the target (us)
-    state: int
-    faults: int
-    mode: int
-    direction: int
-    dropped_frames: int
-
-    TYPE: ClassVar[MessageType] = MessageType.TELEMETRY
-    FORMAT: ClassVar[str] = "<I7fffIBBBbH"
+    SPEC: ClassVar[MessageSpec]
+    TYPE: ClassVar[int]
+    FORMAT: ClassVar[str]
 
     def fields(self) -> tuple:
-        return (self.step, *self.observation, self.action, self.voltage, self.step_us, self.state, self.faults,
-                self.mode, self.direction, self.dropped_frames)  # fmt: skip
+        """The flat values `struct.pack(FORMAT, ...)` takes."""
+        values: list = []
+        for spec in self.SPEC.fields:
+            value = getattr(self, spec.name)
+            values.extend(value) if spec.count > 1 else values.append(value)
+        return tuple(values)
 
     @classmethod
-    def from_fields(cls, values: tuple) -> Telemetry:
-        step, *rest = values
-        return cls(step, tuple(rest[:7]), *rest[7:])
+    def from_fields(cls, values: tuple) -> MessageBase:
+        """The message of the flat values `struct.unpack(FORMAT, ...)` returns."""
+        arguments, index = [], 0
+        for spec in cls.SPEC.fields:
+            arguments.append(tuple(values[index : index + spec.count]) if spec.count > 1 else values[index])
+            index += spec.count
+        return cls(*arguments)
+
+
+def message_class(class_name: str, spec: MessageSpec) -> type[MessageBase]:
+    """The dataclass of one message of the table, fields in wire order."""
+    annotations = [(field.name, tuple if field.count > 1 else float if field.kind == "f32" else int)
+                   for field in spec.fields]  # fmt: skip
+    receiver = "host" if spec.sender == "firmware" else "firmware"
+    namespace = {"SPEC": spec, "TYPE": spec.code, "FORMAT": spec.struct_format,
+                 "__doc__": f"{spec.sender} -> {receiver}: {spec.doc}."}  # fmt: skip
+    return dataclasses.make_dataclass(class_name, annotations, bases=(MessageBase,), frozen=True, namespace=namespace)
+
+
+Ready = message_class("Ready", MESSAGE_BY_NAME["READY"])
+Sensor = message_class("Sensor", MESSAGE_BY_NAME["SENSOR"])
+Action = message_class("Action", MESSAGE_BY_NAME["ACTION"])
+Telemetry = message_class("Telemetry", MESSAGE_BY_NAME["TELEMETRY"])
+Status = message_class("Status", MESSAGE_BY_NAME["STATUS"])
+FaultReport = message_class("FaultReport", MESSAGE_BY_NAME["FAULT"])
+_CommandFields = message_class("CommandMessage", MESSAGE_BY_NAME["COMMAND"])
 
 
 @dataclass(frozen=True)
-class CommandMessage:
+class CommandMessage(_CommandFields):
     """Host -> firmware: one of `Command`, with an argument for MODE (a `Mode`) and TELEMETRY (the rate)."""
 
-    command: int
     argument: int = 0
 
-    TYPE: ClassVar[MessageType] = MessageType.COMMAND
-    FORMAT: ClassVar[str] = "<BB"
 
-
-@dataclass(frozen=True)
-class Status:
-    """Firmware -> host, the reply to every command, with the firmware's link counters."""
-
-    state: int
-    faults: int
-    mode: int
-    accepted: int
-    frames_ok: int
-    crc_errors: int
-    truncated: int
-    oversized: int
-    unknown: int
-
-    TYPE: ClassVar[MessageType] = MessageType.STATUS
-    FORMAT: ClassVar[str] = "<BBBBIIIII"
-
-
-@dataclass(frozen=True)
-class FaultReport:
-    """Firmware -> host when a fault is latched: all latched fault bits, the step, the arm angle (rad)."""
-
-    faults: int
-    step: int
-    arm_angle: float
-
-    TYPE: ClassVar[MessageType] = MessageType.FAULT
-    FORMAT: ClassVar[str] = "<BIf"
-
-
-Message = Ready | Sensor | Action | Telemetry | CommandMessage | Status | FaultReport
-MESSAGE_CLASSES: dict[int, type] = {
+Message = MessageBase
+MESSAGE_CLASSES: dict[int, type[MessageBase]] = {
     cls.TYPE: cls for cls in (Ready, Sensor, Action, Telemetry, CommandMessage, Status, FaultReport)
 }
-BODY_SIZES: dict[int, int] = {type_: struct.calcsize(cls.FORMAT) for type_, cls in MESSAGE_CLASSES.items()}
-
-
-def _fields(message: Message) -> tuple:
-    if isinstance(message, Telemetry):
-        return message.fields()
-    return tuple(getattr(message, item.name) for item in dataclasses.fields(message))
+BODY_SIZES: dict[int, int] = {type_: cls.SPEC.body_size for type_, cls in MESSAGE_CLASSES.items()}
 
 
 def encode_frame(message: Message) -> bytes:
     """The wire bytes of one message: COBS(version, type, body, crc16) + 0x00."""
     try:
-        body = struct.pack(message.FORMAT, *_fields(message))
+        body = struct.pack(message.FORMAT, *message.fields())
     except (struct.error, OverflowError, TypeError) as error:  # out of range, beyond float32, a missing field
         raise ProtocolError(f"{type(message).__name__}: cannot encode {message}: {error}") from None
     return encode_payload(message.TYPE, body)
@@ -278,8 +184,7 @@ def encode_payload(type_: int, body: bytes, version: int = PROTOCOL_VERSION) -> 
 
 def decode_body(type_: int, body: bytes) -> Message:
     cls = MESSAGE_CLASSES[type_]
-    values = struct.unpack(cls.FORMAT, body)
-    return Telemetry.from_fields(values) if cls is Telemetry else cls(*values)
+    return cls.from_fields(struct.unpack(cls.FORMAT, body))
 
 
 @dataclass

@@ -28,7 +28,7 @@ from torchrl.modules import (
 from torchrl.objectives import DDPGLoss, LossModule, SACLoss, TD3Loss, ValueEstimators
 
 from rip_torchrl.envs.rotary_pendulum import PRIVILEGED_DIM
-from rip_torchrl.envs.transforms import OBSERVATION_DIM
+from rip_torchrl.interface.observation import OBSERVATION_DIM
 from rip_torchrl.rl.averaging import check_average_tau
 from rip_torchrl.rl.soft_update import FusedSoftUpdate
 

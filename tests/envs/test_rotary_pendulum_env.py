@@ -9,7 +9,7 @@ from torchrl.envs import check_env_specs
 from rip_torchrl.config import compose_config
 from rip_torchrl.envs.factory import make_base_env, make_env
 from rip_torchrl.envs.rotary_pendulum import PRIVILEGED_DIM
-from rip_torchrl.envs.transforms import OBSERVATION_KEYS
+from rip_torchrl.interface.observation import OBSERVATION_KEYS
 from rip_torchrl.plant.dynamics import PHYSICAL_KEYS
 from rip_torchrl.plant.simulator import rk4_advance
 

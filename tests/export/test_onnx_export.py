@@ -4,8 +4,8 @@ import numpy as np
 import onnx
 import pytest
 
-from rip_torchrl.envs.transforms import OBSERVATION_KEYS
 from rip_torchrl.export.runtime import OnnxActor
+from rip_torchrl.interface.observation import OBSERVATION_KEYS
 from rip_torchrl.plant.params import load_plant
 
 

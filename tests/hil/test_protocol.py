@@ -10,7 +10,6 @@ import pytest
 
 from rip_torchrl.hil.link import LinkError, SerialLink
 from rip_torchrl.hil.protocol import (
-    BODY_SIZES,
     MAX_ENCODED,
     PROTOCOL_VERSION,
     Action,
@@ -48,11 +47,6 @@ def test_crc_and_cobs_match_the_firmware_vectors():
     assert cobs_encode(b"\x00") == b"\x01\x01"
     assert cobs_decode(bytes([0x03, 0x11, 0x22, 0x02, 0x33])) == bytes([0x11, 0x22, 0x00, 0x33])
     assert cobs_decode(bytes([0x05, 0x11])) is None
-
-
-def test_body_sizes_are_the_firmware_sizes():
-    # firmware/core/rip_protocol.h: RIP_*_BODY
-    assert BODY_SIZES == {1: 20, 2: 12, 3: 16, 4: 50, 5: 2, 6: 24, 7: 9}
 
 
 @pytest.mark.parametrize("message", EXAMPLES, ids=lambda message: type(message).__name__)
