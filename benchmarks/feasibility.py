@@ -1,0 +1,144 @@
+"""Could a better swing-up rescue the resets a policy fails? A search for a residual on top of the policy.
+
+    python benchmarks/feasibility.py --path export/reference/actor.onnx [--env sim2real] [--episodes 100]
+
+For every seeded reset of rip-eval where the policy fails (the same plants, latencies and initial states),
+a cross-entropy search over an open-loop correction u(t) = clip(policy(observation) + delta(t)), delta
+piecewise constant: the policy stays in the loop (it catches and balances from its own sensors), the search
+changes how the swing-up pumps. A reset the search rescues is feasible for a policy with this observation
+(and shows by how much the policy misses); one it cannot rescue may still be feasible (a search proves only
+what it finds).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import torch
+from tensordict import TensorDictBase
+
+from rip_torchrl.config import compose_config
+from rip_torchrl.envs.factory import make_env
+from rip_torchrl.evaluation.metrics import valid_from_done
+from rip_torchrl.evaluation.policies import load_policy
+from rip_torchrl.evaluation.rollout import Trajectories, run_episodes
+from rip_torchrl.plant.dynamics import PHYSICAL_KEYS, Coefficients
+from rip_torchrl.task.success import balanced_from
+
+
+class FixedResets:
+    """The reset distribution of a search: the given initial states [N, 5] on a full reset, the hanging
+    rest state on a partial one (an episode that left the travel is failed already)."""
+
+    def __init__(self, states: torch.Tensor) -> None:
+        self.states = states
+
+    def sample(self, shape: torch.Size, generator: torch.Generator, dtype: torch.dtype) -> torch.Tensor:
+        if shape.numel() == self.states.shape[0]:
+            return self.states.to(dtype).reshape(*shape, 5)
+        hanging = torch.zeros(*shape, 5, dtype=dtype)
+        hanging[..., 1] = torch.pi
+        return hanging
+
+
+def rollout_with_residual(env, policy, residual: torch.Tensor, knot_steps: int) -> Trajectories:
+    """One episode per row of `env`, acting clip(policy + residual[row, step // knot_steps])."""
+
+    def act(tensordict: TensorDictBase) -> TensorDictBase:
+        step = tensordict["step_count"].squeeze(-1).clamp(max=residual.shape[1] * knot_steps - 1)
+        delta = residual.gather(1, (step // knot_steps).unsqueeze(-1))
+        tensordict["action"] = (policy(tensordict) + delta).clamp(-1.0, 1.0).to(env.action_spec.dtype)
+        return tensordict
+
+    base = env.base_env
+    with torch.no_grad():
+        rollout = env.rollout(base.max_steps, act, break_when_any_done=False)
+    states = torch.cat((rollout["state"][:, :1], rollout["next", "state"]), dim=1)
+    valid = valid_from_done(rollout["next", "done"].squeeze(-1))
+    terminated = (rollout["next", "terminated"].squeeze(-1) & valid[:, :-1]).any(-1)
+    return Trajectories(base.period, states, rollout["observation"], rollout["action"].squeeze(-1),
+                        rollout["next", "voltage"].squeeze(-1), valid, terminated)  # fmt: skip
+
+
+def score(trajectories: Trajectories) -> torch.Tensor:
+    """Steps held upright to the end, plus a pull toward upright; an episode that left the travel scores
+    below every one that did not."""
+    states = trajectories.states.clone()
+    states[..., 1] = torch.where(trajectories.valid, states[..., 1], torch.pi)  # after the end: hanging
+    held = (states.shape[-2] - balanced_from(states)).to(states.dtype)
+    upright = torch.cos(states[..., 1]).amax(-1)
+    return held + 50.0 * upright - 300.0 * trajectories.terminated.to(states.dtype)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--policy", default="onnx", help="rip-eval's policy kind: checkpoint | onnx | int8 | c")
+    parser.add_argument("--path", required=True)
+    parser.add_argument("--env", default="sim2real")
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--population", type=int, default=64)
+    parser.add_argument("--iterations", type=int, default=25)
+    parser.add_argument("--knot-steps", type=int, default=10, help="steps per piecewise-constant correction")
+    parser.add_argument("--std", type=float, default=0.5, help="initial std of the correction (normalized)")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    cfg = compose_config([f"env={args.env}"])
+    env = make_env(cfg, batch_size=(args.episodes,), seed=0)
+    policy = load_policy(args.policy, args.path, env)
+    success = run_episodes(env, policy, 0).metrics()["success"]
+    failed = (~success).nonzero().flatten()
+    # The failed episodes' initial states, coefficients and latencies (rip-eval's seeded resets again).
+    env.set_seed(0)
+    reset = env.reset()
+    base = env.base_env
+    offsets = reset["privileged"][failed, 7:-1]
+    initial, latency = reset["state"][failed], base.latency_per_episode[failed]
+    coefficients = Coefficients(*(value[failed] for value in base.coefficients))
+    e, p = len(failed), args.population
+    search = make_env(cfg, batch_size=(e * p,), seed=0)
+    search.base_env.reset_distribution = FixedResets(initial.repeat_interleave(p, 0))
+    search.base_env.randomization = type(base.randomization)()  # the coefficients are set below
+    original_reset = search.base_env._reset
+
+    def reset_to_failed(tensordict, **kwargs):
+        out = original_reset(tensordict, **kwargs)
+        search.base_env._coefficients = Coefficients(*(value.repeat_interleave(p, 0) for value in coefficients))
+        search.base_env._latency = latency.repeat_interleave(p, 0)
+        return out
+
+    search.base_env._reset = reset_to_failed
+    search.base_env.latency_substeps = base.latency_substeps  # keeps the latency path on
+    knots = -(-base.max_steps // args.knot_steps)
+    mean = torch.zeros(e, knots)
+    std = torch.full((e, knots), args.std)
+    best_score = torch.full((e,), -float("inf"))
+    rescued = torch.zeros(e, dtype=torch.bool)
+    elite = max(2, p // 8)
+    start = time.monotonic()
+    for iteration in range(args.iterations):
+        noise = torch.randn(e, p, knots)
+        noise[:, 0] = 0.0
+        residual = mean.unsqueeze(1) + std.unsqueeze(1) * noise
+        trajectories = rollout_with_residual(search, policy, residual.reshape(e * p, knots), args.knot_steps)
+        scores = score(trajectories).reshape(e, p)
+        rescued |= trajectories.metrics()["success"].reshape(e, p).any(1)
+        top = scores.topk(elite, dim=1).indices
+        chosen = residual.gather(1, top.unsqueeze(-1).expand(-1, -1, knots))
+        mean, std = chosen.mean(1), chosen.std(1).clamp(min=0.05)
+        best_score = torch.maximum(best_score, scores.max(1).values)
+        print(f"iteration {iteration + 1}: rescued {int(rescued.sum())} of {e} failures "
+              f"({time.monotonic() - start:.0f} s)", flush=True)  # fmt: skip
+    print(f"{args.env}: policy {int(success.sum())} of {args.episodes}; a residual search rescues "
+          f"{int(rescued.sum())} of its {e} failures: {int(success.sum() + rescued.sum())} of {args.episodes} "
+          "shown feasible")  # fmt: skip
+    for index in (~rescued).nonzero().flatten().tolist():
+        named = ", ".join(f"{key} {float(offsets[index, j]):+.2f}" for j, key in enumerate(PHYSICAL_KEYS)
+                          if abs(float(offsets[index, j])) > 0.1)  # fmt: skip
+        print(f"  reset {int(failed[index])} (latency {int(latency[index])} substeps): best score "
+              f"{float(best_score[index]):.0f}; {named}")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
