@@ -93,8 +93,12 @@ $(BUILD)/random_policy/rip_policy.h $(BUILD)/random_policy/rip_policy_f32.c $(BU
 		$(wildcard ../rip_torchrl/export/*.py) ../rip_torchrl/hil/policy_sources.py
 	$(PYTHON) -m rip_torchrl.hil.policy_sources --out $(BUILD)/random_policy
 
-%/rip_policy.o: $(POLICY_SOURCE) %/build.key
+# The policy files must be the ones the export's manifest.json lists (never a mixed or edited set).
+POLICY_CHECK = $(PYTHON) -m rip_torchrl.interface.manifest $(POLICY_DIR) rip_policy.h $(notdir $(POLICY_SOURCE))
+
+%/rip_policy.o: $(POLICY_SOURCE) $(POLICY_DIR)/rip_policy.h $(wildcard $(POLICY_DIR)/manifest.json) %/build.key
 	@mkdir -p $(@D)
+	@$(POLICY_CHECK)
 	$(ARM_CC) $(ARM_FLAGS) $(POLICY_OPTIMIZATION) -I$(POLICY_DIR) -c -o $@ $<
 
 $(QEMU_DIR)/firmware.elf: $(CORE) boards/qemu/board.c boards/qemu/clock.c boards/qemu/vectors.c boards/common/startup.c $(QEMU_DIR)/rip_policy.o $(GENERATED_HEADERS) $(QEMU_DIR)/build.key $(wildcard core/*.h boards/common/*)
@@ -130,6 +134,7 @@ $(QEMU_DIR)/%.elf: tests/%.c $(CORE) boards/host/board.c boards/qemu/vectors.c b
 
 $(HOST_DIR)/%: tests/%.c $(CORE) boards/host/board.c $(POLICY_SOURCE) $(GENERATED_HEADERS) $(HOST_DIR)/build.key $(wildcard core/*.h tests/*.h)
 	@mkdir -p $(@D)
+	@$(POLICY_CHECK)
 	$(HOST_CC) $(COMMON_FLAGS) $(INCLUDES) -Iboards/host -Itests -o $@ $< $(CORE) boards/host/board.c $(POLICY_SOURCE) -lm
 
 host-test: $(HOST_DIR)/test_core

@@ -1,14 +1,21 @@
-"""Atomic output files: a reader sees the old file or the complete new one, never a half-written one."""
+"""Atomic outputs: a reader sees the old file (or set of files) or the complete new one, never a half-written
+or mixed one."""
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import errno
 import json
 import math
 import os
-from collections.abc import Iterator
+import shutil
+from collections.abc import Collection, Iterator
 from pathlib import Path
 from typing import Any
+
+_AT_FDCWD = -100
+_RENAME_EXCHANGE = 2
 
 
 @contextlib.contextmanager
@@ -25,6 +32,104 @@ def atomic_path(path: Path) -> Iterator[Path]:
         os.replace(temporary, path)
     finally:
         temporary.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def atomic_directory(out: Path, owned: Collection[str]) -> Iterator[Path]:
+    """A fresh staging directory beside `out` for a whole set of files, swapped in for `out` when the block
+    ends without an error (and removed otherwise), so `out` always holds one complete set.
+
+    `owned` names the entries the set consists of: entries of an existing `out` outside it (a README, a
+    training run, evaluation results) are carried into the new directory as hard links; owned ones the new
+    set does not write disappear with the old set. On Linux the swap is one `renameat2(RENAME_EXCHANGE)`; a
+    process killed at any moment leaves the old set or the new one in `out`, and a staging directory that
+    the next call removes. Elsewhere the swap is two renames, with an instant where `out` is missing.
+    """
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale_staging(out)
+    staging = out.with_name(f".{out.name}.staging-{os.getpid()}")
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir()
+    try:
+        yield staging
+        if out.is_dir():
+            for entry in out.iterdir():
+                if entry.name not in owned and not (staging / entry.name).exists():
+                    _link_copy(entry, staging / entry.name)
+        _fsync_directory(staging)
+        _swap_in(staging, out)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def _remove_stale_staging(out: Path) -> None:
+    """Staging directories of `out` left by a process that no longer runs."""
+    for staging in out.parent.glob(f".{out.name}.staging-*"):
+        pid = staging.name.rsplit("-", 1)[-1]
+        if pid.isdigit() and int(pid) != os.getpid() and not _alive(int(pid)):
+            shutil.rmtree(staging, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _link_copy(source: Path, target: Path) -> None:
+    if source.is_dir() and not source.is_symlink():
+        shutil.copytree(source, target, symlinks=True, copy_function=_link_or_copy)
+    else:
+        _link_or_copy(source, target)
+
+
+def _link_or_copy(source: str | Path, target: str | Path) -> None:
+    if Path(source).is_symlink():
+        os.symlink(os.readlink(source), target)
+        return
+    try:
+        os.link(source, target)
+    except OSError:
+        shutil.copy2(source, target)
+
+
+def _fsync_directory(directory: Path) -> None:
+    for path in directory.iterdir():
+        if path.is_file() and not path.is_symlink():
+            with open(path, "rb") as handle:
+                os.fsync(handle.fileno())
+
+
+def _swap_in(staging: Path, out: Path) -> None:
+    """`staging` becomes `out`; the old `out` (if any) ends at `staging`'s path."""
+    if not out.exists():
+        os.replace(staging, out)
+        return
+    if _exchange(staging, out):
+        return
+    old = out.with_name(f".{out.name}.old-{os.getpid()}")
+    os.replace(out, old)
+    os.replace(staging, out)
+    os.replace(old, staging)
+
+
+def _exchange(first: Path, second: Path) -> bool:
+    """Atomically exchange two paths (Linux renameat2); False where the system or file system cannot."""
+    renameat2 = getattr(ctypes.CDLL(None, use_errno=True), "renameat2", None)
+    if renameat2 is None:
+        return False
+    result = renameat2(_AT_FDCWD, os.fsencode(first), _AT_FDCWD, os.fsencode(second), _RENAME_EXCHANGE)
+    if result == 0:
+        return True
+    code = ctypes.get_errno()
+    if code in (errno.EINVAL, errno.ENOSYS, errno.ENOTSUP):
+        return False
+    raise OSError(code, os.strerror(code), str(second))
 
 
 def write_text(path: Path, text: str) -> None:

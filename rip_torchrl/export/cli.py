@@ -28,23 +28,25 @@ from omegaconf import DictConfig, OmegaConf
 
 from rip_torchrl.config import CONFIG_DIR, ConfigError, build_dataclass, to_mapping
 from rip_torchrl.envs.factory import make_env
-from rip_torchrl.evaluation.files import atomic_path, write_json, write_text
+from rip_torchrl.evaluation.files import atomic_directory, atomic_path, write_json, write_text
 from rip_torchrl.evaluation.policies import ArrayPolicy, Policy, PolicyError
 from rip_torchrl.export import c_codegen
 from rip_torchrl.export.onnx_export import MIN_OPSET, export_float_onnx
 from rip_torchrl.export.quantize import HIDDEN_CODES, QuantizationError, calibrate, qdq_onnx
 from rip_torchrl.export.rollouts import closed_loop_observations, closed_loop_summary, matches_reference
 from rip_torchrl.export.runtime import INT8_MODEL_NAME, CActor, Int8Actor, OnnxActor
-from rip_torchrl.export.source import ActorSource, load_actor_source, sha256_of
+from rip_torchrl.export.source import ActorSource, load_actor_source
 from rip_torchrl.export.toolchain import ToolchainError, cortex_m4_footprint
+from rip_torchrl.interface.manifest import MANIFEST_NAME, sha256_of
 from rip_torchrl.interface.observation import OBSERVATION_KEYS
 from rip_torchrl.plant.params import PlantConfigError
 
 FLOAT_ONNX_NAME = "actor.onnx"
 QDQ_ONNX_NAME = "actor_int8_qdq.onnx"
-MANIFEST_NAME = "manifest.json"
 TRAIN_CONFIG_NAME = "train_config.yaml"
 C_FILES = (c_codegen.HEADER_NAME, c_codegen.FLOAT_SOURCE_NAME, c_codegen.INT8_SOURCE_NAME)
+# Everything one export writes: replaced as one set; other entries of the output directory are kept.
+EXPORT_FILES = (FLOAT_ONNX_NAME, INT8_MODEL_NAME, QDQ_ONNX_NAME, *C_FILES, TRAIN_CONFIG_NAME, MANIFEST_NAME)
 MANIFEST_FORMAT = "rip_torchrl.export_manifest/1"
 
 
@@ -234,7 +236,6 @@ def run_export(cfg: DictConfig) -> dict[str, Any]:
     job = ExportJob.from_config(cfg)
     settings = job.export
     torch.set_num_threads(job.threads)
-    out = Path(job.out)
     started = time.perf_counter()
 
     def progress(message: str) -> None:
@@ -271,6 +272,42 @@ def run_export(cfg: DictConfig) -> dict[str, Any]:
         "checkpoint_sha256": source.checkpoint_sha256,
         "config_hash": config_hash(cfg),
     }
+    out = Path(job.out)
+    with atomic_directory(out, EXPORT_FILES) as stage:
+        manifest, failed = _write_export_set(
+            stage,
+            cfg,
+            job,
+            source,
+            observations,
+            calibration_envs,
+            torch_action,
+            constants,
+            metadata,
+            differences,
+            progress,
+        )
+    progress(f"wrote {display_path(out)} ({', '.join(manifest['files'])}, {MANIFEST_NAME})")
+    if failed:
+        raise ExportCheckError("failed checks: " + "; ".join(failed) + f" (details in {out / MANIFEST_NAME})")
+    return manifest
+
+
+def _write_export_set(
+    out: Path,
+    cfg: DictConfig,
+    job: ExportJob,
+    source: ActorSource,
+    observations: np.ndarray,
+    calibration_envs: int,
+    torch_action: np.ndarray,
+    constants: c_codegen.PolicyConstants,
+    metadata: dict[str, str],
+    differences: list[str],
+    progress: Callable[[str], None],
+) -> tuple[dict[str, Any], list[str]]:
+    """Every file of the export into `out` (a staging directory), each checked; (manifest, failed checks)."""
+    settings = job.export
     checks = _Checks()
     parity: dict[str, Any] = {}
 
@@ -362,10 +399,7 @@ def run_export(cfg: DictConfig) -> dict[str, Any]:
         "checks": checks.rows,
     }
     write_json(out / MANIFEST_NAME, manifest)
-    progress(f"wrote {out / MANIFEST_NAME}")
-    if checks.failed:
-        raise ExportCheckError("failed checks: " + "; ".join(checks.failed) + f" (details in {out / MANIFEST_NAME})")
-    return manifest
+    return manifest, checks.failed
 
 
 @hydra.main(config_path=str(CONFIG_DIR), config_name="export", version_base="1.3")

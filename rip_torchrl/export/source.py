@@ -7,7 +7,6 @@ the plain affine layers, the checkpoint's hash and the run's saved config.
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,6 +17,7 @@ from torch import nn
 from torchrl.envs import TransformedEnv
 
 from rip_torchrl.evaluation.policies import ActorPolicy, PolicyError, checkpoint_file, load_checkpoint_actor
+from rip_torchrl.interface.manifest import sha256_of
 
 
 @dataclass(frozen=True)
@@ -43,10 +43,6 @@ class ActorSource:
     def layer_sizes(self) -> tuple[int, ...]:
         """(7, 64, 64, 1) for the seed's actor."""
         return (self.layers[0].weight.shape[1], *(layer.weight.shape[0] for layer in self.layers))
-
-
-def sha256_of(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def load_actor_source(path: str | Path, env: TransformedEnv) -> ActorSource:

@@ -3,6 +3,7 @@
 import json
 import os
 import re
+import shutil
 
 import pytest
 from hydra.errors import ConfigCompositionException
@@ -11,6 +12,7 @@ from rip_torchrl.config import ConfigError
 from rip_torchrl.evaluation.policies import PolicyError
 from rip_torchrl.export.cli import run_export
 from rip_torchrl.export.rollouts import matches_reference
+from rip_torchrl.interface.manifest import sha256_of
 from tests.export.conftest import (
     SHORT_EPISODES,
     export_config,
@@ -108,6 +110,26 @@ def test_the_cli_reports_an_error_in_one_line_and_exits_non_zero(tmp_path):
     assert result.returncode != 0
     assert f"rip-export: error: checkpoint = {tmp_path / 'missing.pt'}: no such file" in result.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_an_interrupted_re_export_leaves_the_previous_set_whole(exported, tmp_path, monkeypatch):
+    out = tmp_path / "reference"
+    shutil.copytree(exported, out)
+    (out / "README.md").write_text("the user's notes\n")
+    manifest = json.loads((out / "manifest.json").read_text())
+    other_actor = make_run_directory(tmp_path / "other_run", SHORT_EPISODES)
+    save_actor_checkpoint(other_actor, seed=1)
+
+    def killed(*args, **kwargs):
+        raise RuntimeError("killed after actor.onnx, before the int8 model")
+
+    monkeypatch.setattr("rip_torchrl.export.cli.calibrate", killed)
+    with pytest.raises(RuntimeError, match="killed"):
+        run_export(export_config(f"checkpoint={other_actor}", f"out={out}", SHORT_EPISODES, "export.observations=1000"))
+    for name, entry in manifest["files"].items():
+        assert sha256_of(out / name) == entry["sha256"], f"{name} is not the one its manifest.json lists"
+    assert (out / "README.md").read_text() == "the user's notes\n"
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["other_run", "reference"]
 
 
 @pytest.mark.parametrize(

@@ -4,13 +4,14 @@ the numbers and fails above it); the constants header carries the plant file's v
 from __future__ import annotations
 
 import re
+import shutil
 import subprocess
 
 import numpy as np
 import pytest
 
 from rip_torchrl.config import ConfigError
-from rip_torchrl.hil.build import FIRMWARE_DIR, image_path
+from rip_torchrl.hil.build import FIRMWARE_DIR, REFERENCE_POLICY_DIR, image_path, make_command
 from rip_torchrl.hil.constants import FirmwareConstants, firmware_config
 from rip_torchrl.plant.params import load_plant
 
@@ -69,3 +70,33 @@ def test_constants_follow_the_env_config_and_name_bad_values():
         FirmwareConstants.from_config(firmware_config(["env.sensors.counts_per_revolution=0"]))
     with pytest.raises(ConfigError, match=r"env\.period"):
         FirmwareConstants.from_config(firmware_config(["env.period=0.0000005", "env.episode_time=0.000001"]))
+
+
+def copy_of_the_reference_policy(directory):
+    shutil.copytree(REFERENCE_POLICY_DIR, directory, ignore=shutil.ignore_patterns("training_run", "eval"))
+    return directory
+
+
+def build_policy_object(policy_dir, build_dir):
+    """Only the policy's object file, in a build directory of its own (the shared one stays as it is)."""
+    goal = str(build_dir / "qemu-f32" / "rip_policy.o")
+    command = [*make_command([goal], "f32", policy_dir), f"BUILD={build_dir}"]
+    return subprocess.run(command, capture_output=True, text=True)
+
+
+@pytest.mark.skipif(not (REFERENCE_POLICY_DIR / "manifest.json").is_file(), reason="export/reference not shipped")
+def test_a_policy_set_as_exported_builds(tmp_path):
+    result = build_policy_object(copy_of_the_reference_policy(tmp_path / "policy"), tmp_path / "build")
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+@pytest.mark.skipif(not (REFERENCE_POLICY_DIR / "manifest.json").is_file(), reason="export/reference not shipped")
+def test_a_policy_file_that_differs_from_its_manifest_fails_the_build_naming_it(tmp_path):
+    policy = copy_of_the_reference_policy(tmp_path / "policy")
+    source = policy / "rip_policy_f32.c"
+    source.write_text(source.read_text() + "/* edited after the export */\n")
+    result = build_policy_object(policy, tmp_path / "build")
+    assert result.returncode != 0
+    assert f"policy check: {source}: sha256 " in result.stderr
+    assert "differs from manifest.json's" in result.stderr and "export it again with rip-export" in result.stderr
+    assert not (tmp_path / "build" / "qemu-f32" / "rip_policy.o").exists()
