@@ -28,6 +28,9 @@ def make_command(
     command = ["make", "--no-print-directory", "-C", str(FIRMWARE_DIR), f"PRECISION={precision}"]
     command.append(f"PYTHON={sys.executable}")
     if policy_dir is not None:
+        if any(character.isspace() for character in str(Path(policy_dir).resolve())):
+            raise BuildError(f"policy_dir = {policy_dir}: make cannot build from a path with spaces; copy the "
+                             "export to a path without them")  # fmt: skip
         if not (Path(policy_dir) / "rip_policy.h").is_file():
             raise BuildError(f"policy_dir = {policy_dir}: no rip_policy.h there (export one with rip-export)")
         command.append(f"POLICY_DIR={Path(policy_dir).resolve()}")

@@ -21,6 +21,7 @@ latency and delay exactly as `rip-eval env=<the same>` does for the same seed.
 from __future__ import annotations
 
 import argparse
+import tempfile
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -38,7 +39,7 @@ from rip_torchrl.evaluation.report import format_table, metrics_payload
 from rip_torchrl.evaluation.rollout import Trajectories
 from rip_torchrl.hil.build import PRECISIONS, BuildError, build_image
 from rip_torchrl.hil.constants import FirmwareConstants, firmware_config
-from rip_torchrl.hil.link import LinkError, SerialLink
+from rip_torchrl.hil.link import LinkError, SerialLink, TerminatedError, stop_on_sigterm
 from rip_torchrl.hil.loop import (
     EpisodeConditions,
     HilError,
@@ -77,7 +78,10 @@ def firmware_link(port: str | None, elf: Path | None, board: str) -> Iterator[tu
     else of `board`'s image `elf` booted in QEMU."""
     if port:
         with SerialLink.open(port) as link:
-            yield link, link.request_ready()
+            try:
+                yield link, link.request_ready()
+            finally:
+                link.disarm()
     else:
         with QemuFirmware(elf, board=board) as firmware:
             yield firmware.link, firmware.ready
@@ -109,11 +113,32 @@ def run_fault_demo(session: HilSession) -> None:
           f"max |voltage| since {after.abs().max().item():.3g} V")  # fmt: skip
 
 
+def whole_number(text: str) -> int:
+    """argparse type: an int >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text} is not a whole number >= 1")
+    return value
+
+
+def check_writable(directory: Path) -> None:
+    """HilError unless files can be written into `directory` (made if missing): found before the episodes."""
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=directory):
+            pass
+    except OSError as error:
+        raise HilError(f"--out {directory}: cannot write there ({error.strerror or error})") from None
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="rip-hil", description=__doc__.splitlines()[0])
-    parser.add_argument("--episodes", type=int, default=5)
+    parser.add_argument("--episodes", type=whole_number, default=5)
     parser.add_argument("--seed", type=int, default=0, help="seed of the resets (the same resets as rip-eval's)")
-    parser.add_argument("--steps", type=int, default=None, help="steps per episode (default: the env's, 1000)")
+    parser.add_argument("--steps", type=whole_number, default=None, help="steps per episode (default: the env's, 1000)")
     parser.add_argument("--precision", choices=PRECISIONS, default="f32", help="policy build: float or int8")
     parser.add_argument(
         "--policy-dir",
@@ -139,11 +164,13 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. plant=qube_servo2")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
+    stop_on_sigterm()
     try:
         cfg = firmware_config(args.overrides)
         if args.env != "nominal":
             cfg = compose_config([f"env={args.env}", *args.overrides])
         constants = FirmwareConstants.from_config(cfg)
+        check_writable(args.out)
         elf = None
         if not args.port:
             elf = args.elf or build_image(args.board, args.precision, args.policy_dir, args.overrides)
@@ -177,6 +204,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         print(f"wrote {args.out}/metrics.json, trajectories.npz, trajectories.png")
     except (BuildError, ConfigError, PlantConfigError, HilError, LinkError, HydraException, FileNotFoundError) as error:
         raise SystemExit(f"rip-hil: error: {error}") from None
+    except TerminatedError as stopped:
+        raise SystemExit(f"rip-hil: {stopped}") from None
 
 
 if __name__ == "__main__":

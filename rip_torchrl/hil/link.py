@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import time
 from collections import deque
 from typing import TypeVar
@@ -27,6 +29,19 @@ MessageT = TypeVar("MessageT")
 
 class LinkError(RuntimeError):
     """The link could not be opened, or the expected reply did not come."""
+
+
+class TerminatedError(Exception):
+    """SIGTERM arrived: unwinds like Ctrl-C, so the motor is disarmed and QEMU ended on the way out."""
+
+
+def stop_on_sigterm() -> None:
+    """Turn SIGTERM (a service manager, `kill`, a CI timeout) into `TerminatedError` in the main thread."""
+
+    def stop(signal_number: int, frame: object) -> None:
+        raise TerminatedError("stopped (SIGTERM)")
+
+    signal.signal(signal.SIGTERM, stop)
 
 
 class SerialLink:
@@ -115,6 +130,11 @@ class SerialLink:
         """Send a command and return the firmware's STATUS reply."""
         self.send(CommandMessage(int(command), argument))
         return self.wait_for(Status, timeout)
+
+    def disarm(self) -> None:
+        """DISARM on the way out (best effort: a link that is already gone is no error here)."""
+        with contextlib.suppress(LinkError, serial.SerialException, OSError):
+            self.command(Command.DISARM, timeout=1.0)
 
     def close(self) -> None:
         self.port.close()

@@ -28,7 +28,7 @@ from rip_torchrl.envs.factory import make_base_env
 from rip_torchrl.evaluation.files import write_text
 from rip_torchrl.hil.build import PRECISIONS, BuildError, build_image
 from rip_torchrl.hil.constants import firmware_config
-from rip_torchrl.hil.link import DEFAULT_BAUDRATE, LinkError, SerialLink
+from rip_torchrl.hil.link import DEFAULT_BAUDRATE, LinkError, SerialLink, TerminatedError, stop_on_sigterm
 from rip_torchrl.hil.loop import HilSession
 from rip_torchrl.hil.protocol import Command, CommandMessage, Fault, FaultReport, State, Status, Telemetry
 from rip_torchrl.hil.qemu import QemuFirmware
@@ -176,14 +176,15 @@ def main(argv: Sequence[str] | None = None) -> None:
         parser.error("give a serial port/URL or --qemu (one of them)")
     torch.set_num_threads(1)
     recorder = Recorder(sys.stdout, args.plot, args.plot_every, args.period)
+    stop_on_sigterm()
     try:
         if args.qemu:
             recorder.period = stream_qemu(recorder, args.precision, args.steps, args.seed, args.overrides)
         else:
             with SerialLink.open(args.url, args.baudrate) as link:
                 stream_port(link, recorder, args.duration, args.rate, args.arm)
-    except KeyboardInterrupt:
-        pass
+    except (KeyboardInterrupt, TerminatedError):
+        pass  # what was recorded is still written below
     except (BuildError, LinkError, HydraException, FileNotFoundError) as error:
         raise SystemExit(f"rip-monitor: error: {error}") from None
     if args.csv:

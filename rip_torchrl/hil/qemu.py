@@ -10,9 +10,12 @@ firmware then depend on the code, not on how busy this machine is.
 
 from __future__ import annotations
 
+import ctypes
 import shutil
+import signal
 import socket
 import subprocess
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -24,6 +27,18 @@ from rip_torchrl.hil.protocol import Ready
 MACHINES = {"qemu": ("mps2-an386", 0), "stm32f4": ("netduinoplus2", 1)}
 QEMU_BINARY = "qemu-system-arm"
 READY_TIMEOUT = 30.0  # s of wall clock: a guard against a firmware that never boots
+_LINUX = sys.platform.startswith("linux")
+
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+    """In the child before exec (Linux): SIGKILL it when the process that started it dies, so a host killed
+    by SIGKILL or SIGTERM never leaves an emulator running (or a firmware in RUN for a later host)."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) != 0:
+        raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
 
 
 def free_tcp_port() -> int:
@@ -58,6 +73,9 @@ class QemuFirmware:
         self.elf = Path(elf)
         if not self.elf.is_file():
             raise FileNotFoundError(f"{self.elf}: no such firmware image (build it with `make firmware`)")
+        with open(self.elf, "rb") as image:
+            if image.read(4) != b"\x7fELF":
+                raise LinkError(f"{self.elf}: not an ELF image (build one with `make firmware`)")
         if shutil.which(QEMU_BINARY) is None:
             raise LinkError(f"{QEMU_BINARY} not found (install it with `make toolchain`)")
         self.port = free_tcp_port()
@@ -67,8 +85,13 @@ class QemuFirmware:
         self.ready: Ready | None = None
 
     def start(self) -> QemuFirmware:
-        self.process = subprocess.Popen(self.command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                        stderr=subprocess.STDOUT)  # fmt: skip
+        self.process = subprocess.Popen(
+            self.command,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            preexec_fn=_die_with_parent if _LINUX else None,
+        )
         try:
             self.link = SerialLink.open(f"socket://127.0.0.1:{self.port}", connect_timeout=READY_TIMEOUT)
             self.ready = self.link.wait_for(Ready, READY_TIMEOUT, keep_others=False)

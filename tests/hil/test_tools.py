@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -128,3 +129,89 @@ def test_hil_bad_config_and_bad_image_are_clear_errors(tmp_path):
         cli.main(["--elf", str(tmp_path / "missing.elf")])
     with pytest.raises(SystemExit, match=r"env\.sensors\.counts_per_revolution = 0"):
         cli.main(["env.sensors.counts_per_revolution=0"])
+
+
+def qemu_children(pid: int) -> list[int]:
+    """Pids of the qemu-system-arm processes whose parent is `pid` (from /proc)."""
+    children = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as stat:
+                parent = int(stat.read().rsplit(")", 1)[1].split()[1])
+            with open(f"/proc/{entry}/cmdline", "rb") as cmdline:
+                command = cmdline.read()
+        except (FileNotFoundError, ProcessLookupError, IndexError):
+            continue
+        if parent == pid and b"qemu-system-arm" in command:
+            children.append(int(entry))
+    return children
+
+
+def gone_within(pid: int, seconds: float) -> bool:
+    """True once `pid` has exited (reaped or a zombie); a guard of `seconds` against waiting forever."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        try:
+            with open(f"/proc/{pid}/stat") as stat:
+                if stat.read().rsplit(")", 1)[1].split()[0] == "Z":
+                    return True
+        except FileNotFoundError:
+            return True
+        time.sleep(0.1)
+    return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+@pytest.mark.parametrize("signal_number", [signal.SIGKILL, signal.SIGTERM])
+def test_a_host_killed_mid_run_takes_its_emulator_with_it(qemu_image, signal_number):
+    host = subprocess.Popen([sys.executable, "-m", "rip_torchrl.hil.cli", "--episodes", "50", "--elf", str(qemu_image)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        assert host.stdout.readline().startswith("episode 0:"), "rip-hil did not run its first episode"
+        (emulator,) = qemu_children(host.pid)
+        host.send_signal(signal_number)
+        host.wait(timeout=60)
+        assert gone_within(emulator, 30), f"qemu-system-arm {emulator} outlived rip-hil ({signal_number.name})"
+    finally:
+        host.kill()
+        host.wait()
+    if signal_number == signal.SIGTERM:
+        assert host.returncode != 0
+        assert host.stderr.read().strip().splitlines()[-1] == "rip-hil: stopped (SIGTERM)"
+
+
+@pytest.mark.parametrize(("arguments", "message"), [
+    (["--steps", "0"], "argument --steps: 0 is not a whole number >= 1"),
+    (["--episodes", "0"], "argument --episodes: 0 is not a whole number >= 1"),
+    (["--episodes", "-1"], "argument --episodes: -1 is not a whole number >= 1"),
+])  # fmt: skip
+def test_hil_counts_below_one_are_refused_before_anything_runs(arguments, message, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(arguments)
+    assert exit_info.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1] == f"rip-hil: error: {message}"
+
+
+def test_hil_refuses_a_file_that_is_not_a_firmware_image_at_once(tmp_path):
+    junk = tmp_path / "firmware.elf"
+    junk.write_text("not an image")
+    expected = rf"rip-hil: error: {junk}: not an ELF image \(build one with `make firmware`\)"
+    with pytest.raises(SystemExit, match=expected):
+        cli.main(["--elf", str(junk)])
+
+
+def test_hil_checks_its_output_directory_before_the_episodes(qemu_image, tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    with pytest.raises(SystemExit, match=rf"rip-hil: error: --out {blocker / 'hil'}: cannot write there"):
+        cli.main(["--episodes", "1", "--elf", str(qemu_image), "--out", str(blocker / "hil")])
+
+
+def test_a_policy_directory_with_spaces_is_refused_naming_it(tmp_path):
+    spaced = tmp_path / "my policy"
+    spaced.mkdir()
+    (spaced / "rip_policy.h").write_text("")
+    with pytest.raises(SystemExit, match=r"policy_dir = .*my policy: make cannot build from a path with spaces"):
+        cli.main(["--policy-dir", str(spaced)])
