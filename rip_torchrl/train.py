@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import inspect
 import math
+import shutil
 import signal
 import sys
 import time
@@ -34,8 +35,9 @@ from torchrl.envs import ExplorationType, InitTracker, RewardSum, TransformedEnv
 from torchrl.record.loggers import CSVLogger, Logger, TensorboardLogger
 from tqdm import tqdm
 
-from rip_torchrl.config import CONFIG_DIR, build_dataclass
-from rip_torchrl.envs.factory import make_env
+from rip_torchrl.config import CONFIG_DIR, ConfigError, build_dataclass
+from rip_torchrl.envs.factory import make_base_env, make_env
+from rip_torchrl.plant.params import PlantConfigError
 from rip_torchrl.rl import checkpoint
 from rip_torchrl.rl.agents import (
     AlgoConfig,
@@ -196,10 +198,37 @@ def run_directory(cfg: DictConfig) -> tuple[Path, DictConfig]:
     return run_dir, resumed
 
 
+# conf/config.yaml's groups and keys: anything else (`+max_framez=...`) is a typo that would be ignored.
+ROOT_KEYS = ("plant", "reward", "env", "algo", "collector", "replay_buffer", "optim", "logger", "seed", "resume",
+             "train")  # fmt: skip
+
+
+def check_config(cfg: DictConfig) -> None:
+    """Every config mistake as a ConfigError or PlantConfigError, before the run directory is used."""
+    unknown = sorted(set(cfg.keys()) - set(ROOT_KEYS))
+    if unknown:
+        raise ConfigError(f"unknown top-level key(s) {', '.join(unknown)} (known: {', '.join(ROOT_KEYS)})")
+    Settings.from_config(cfg)
+    make_base_env(cfg)
+
+
+def remove_unused_run_directory(cfg: DictConfig) -> None:
+    """A new run that stopped on its config leaves no directory: Hydra made it, nothing else wrote there."""
+    if cfg.get("resume"):
+        return
+    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    if run_dir.is_dir() and {entry.name for entry in run_dir.iterdir()} <= {
+        ".hydra",
+        f"{HydraConfig.get().job.name}.log",
+    }:
+        shutil.rmtree(run_dir, ignore_errors=True)
+
+
 def train(cfg: DictConfig) -> str:
     """Train until the seed's criterion, max episodes or max frames; returns why it stopped. The run
     directory is locked for the run's duration."""
     run_dir, cfg = run_directory(cfg)
+    check_config(cfg)
     with RunLock(run_dir):
         return _train(cfg, run_dir)
 
@@ -458,6 +487,9 @@ def _in_graph_step(optimizer: torch.optim.Optimizer) -> Callable[[], None]:
 def main(cfg: DictConfig) -> None:
     try:
         train(cfg)
+    except (ConfigError, PlantConfigError) as error:
+        remove_unused_run_directory(cfg)
+        raise SystemExit(f"rip-train: error: {error}") from None
     except (RunDirectoryError, checkpoint.CheckpointError) as error:
         raise SystemExit(f"rip-train: error: {error}") from None
 

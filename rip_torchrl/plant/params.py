@@ -147,6 +147,10 @@ _BOUNDS: tuple[tuple[str, float, bool], ...] = (
 )
 
 
+# Every parameter in SI units is far below this on a bench-top rig; beyond it the float32 simulation overflows.
+_UPPER_BOUND = 1e6
+
+
 def _check_physical(params: PlantParams, source: str) -> None:
     for key, lower, strict in _BOUNDS:
         value = params.value(key)
@@ -154,6 +158,9 @@ def _check_physical(params: PlantParams, source: str) -> None:
             raise PlantConfigError(f"{source}: key '{key}' = {value!r} is not a number")
         if not math.isfinite(value):
             raise PlantConfigError(f"{source}: key '{key}' = {value!r} is not finite")
+        if value > _UPPER_BOUND:
+            raise PlantConfigError(f"{source}: key '{key}' = {value!r} must be <= {_UPPER_BOUND:g} (SI units: larger "
+                                   "is no bench-top rig, and overflows the float32 simulation)")  # fmt: skip
         if value < lower or (strict and value == lower):
             relation = ">" if strict else ">="
             raise PlantConfigError(f"{source}: key '{key}' = {value!r} must be {relation} {lower}")

@@ -38,8 +38,11 @@ class ReplayBufferConfig:
     n_steps: int = 1  # n-step returns (1: the one-step TD target of eq. 9); old runs' configs lack the key
 
     def __post_init__(self) -> None:
-        if self.n_steps < 1:
-            raise ValueError(f"n_steps = {self.n_steps}: expected an integer >= 1")
+        for name in ("batch_size", "n_steps"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} = {getattr(self, name)}: expected an integer >= 1")
+        if self.capacity < self.batch_size:
+            raise ValueError(f"capacity = {self.capacity}: must hold at least one batch ({self.batch_size})")
 
 
 @dataclass(frozen=True)

@@ -63,13 +63,22 @@ def test_tensorboard_logger_writes_event_files(tmp_path):
 
 @pytest.mark.parametrize(
     ("override", "message"),
-    [("optim.actor_lrr=1e-3", "actor_lrr"), ("optim.actor_lr=fast", "optim.actor_lr = 'fast': expected float")],
-)
-def test_config_mistake_fails_before_training(tmp_path, override, message):
-    result = _run(tmp_path, override, timeout=120)
+    [
+        ("+optim.actor_lrr=1e-3", "optim: unknown key(s) actor_lrr (known: actor_lr, critic_lr, grad_clip)"),
+        ("replay_buffer.batch_size=big", "replay_buffer.batch_size = 'big': expected int, got str"),
+        ("replay_buffer.batch_size=0", "replay_buffer: batch_size = 0: expected an integer >= 1"),
+        ("plant.motor.max_voltage=1e308", "conf/plant/seed_rip.yaml: key 'motor.max_voltage' = 1e+308 must be <= "
+         "1e+06 (SI units: larger is no bench-top rig, and overflows the float32 simulation)"),
+        ("+max_framez=5", "unknown top-level key(s) max_framez (known: "),
+    ],
+)  # fmt: skip
+def test_a_config_mistake_is_one_line_before_training_and_leaves_no_run_directory(tmp_path, override, message):
+    run_dir = tmp_path / "run"
+    result = _run(run_dir, override, timeout=120)
     assert result.returncode != 0
-    assert message in result.stdout + result.stderr
-    assert not (tmp_path / "last.pt").exists()
+    assert "Traceback" not in result.stderr
+    assert result.stderr.strip().splitlines()[-1].startswith(f"rip-train: error: {message}"), result.stderr[-2000:]
+    assert not run_dir.exists(), "a run directory was left behind by a run that never started"
 
 
 def _wait_for_checkpoint(process: subprocess.Popen, path: Path, timeout: float = 240) -> None:
