@@ -4,6 +4,7 @@
 #   rip-eval policy=onnx path=export/reference/actor.onnx
 #   rip-eval sweep=robustness                                       # conf/sweep/robustness.yaml
 #   rip-eval env=sim2real episodes=200
+#   rip-eval recording=outputs/hil/recording.npz                    # what a board measured and commanded
 # Outputs (metrics.json, PNGs, GIF, robustness CSV) go to the Hydra run dir.
 defaults:
   - plant: seed_rip
@@ -18,6 +19,7 @@ episodes: 100              # seeded episodes, all in one batched env
 seed: 0                    # seeds the env's resets (and noise, randomization): same seed, same episodes
 threads: 1                 # torch intra-op threads
 arm_travel: 1.0471975512   # rad: Table III success keeps the arm inside +-pi/3
+recording: null            # a firmware recording (.npz of rip-hil/rip-monitor --record): its metrics, no policy run
 plots:
   trajectories: true       # trajectories.png: pendulum angle, arm angle, voltage over time
   max_episodes: 20         # thin lines drawn in trajectories.png

@@ -83,6 +83,7 @@ void rip_app_init(rip_app *app, const rip_app_config *config)
     app->mode = config->mode;
     app->board = config->board;
     app->telemetry_divider = 0;
+    app->recording = false;
     app->step = 0;
     app->last_heard_us = hal_time_us();
     app->last_step_us = 0;
@@ -156,6 +157,20 @@ void rip_app_control_step(rip_app *app, int32_t arm_count, int32_t pendulum_coun
     if (app->telemetry_divider && app->step % app->telemetry_divider == 0) {
         send_telemetry(app, &out, pwm);
     }
+    if (app->recording) {
+        const rip_record_message record = {
+            .step = app->step,
+            .arm_count = arm_count,
+            .pendulum_count = pendulum_count,
+            .voltage = out.voltage,
+            .step_us = elapsed > 0xFFFFu ? 0xFFFFu : (uint16_t)elapsed,
+            .state = (uint8_t)app->controller.state,
+            .faults = app->controller.faults,
+        };
+        uint8_t body[RIP_RECORD_BODY];
+        rip_record_pack(&record, body);
+        send(RIP_MSG_RECORD, body, sizeof(body));
+    }
     app->last_step_us = elapsed;
     app->step++;
     rip_trace_step_end();
@@ -180,6 +195,10 @@ static void handle_command(rip_app *app, rip_command command, uint8_t argument)
         break;
     case RIP_COMMAND_READY:
         rip_app_send_ready(app);
+        accepted = true;
+        break;
+    case RIP_COMMAND_RECORD:
+        app->recording = argument != 0;
         accepted = true;
         break;
     default: {

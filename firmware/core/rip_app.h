@@ -2,6 +2,7 @@
 #ifndef RIP_APP_H
 #define RIP_APP_H
 
+#include <stdbool.h>
 #include <stdint.h>
 
 #include "rip_control.h"
@@ -13,6 +14,7 @@ typedef struct {
     rip_mode mode;
     uint8_t board;
     uint8_t telemetry_divider; /* telemetry every n-th step, 0 = off */
+    bool recording;            /* a RECORD frame every control step */
     uint32_t step;             /* steps since the last ARM */
     uint32_t last_heard_us;    /* time of the last valid frame (link supervision) */
     uint32_t last_step_us;     /* duration of the last control step (us) */

@@ -307,6 +307,13 @@ static rip_fault_message fault_of(const frame *f)
     return message;
 }
 
+static rip_record_message record_of(const frame *f)
+{
+    rip_record_message message;
+    rip_record_unpack(f->body, &message);
+    return message;
+}
+
 static rip_telemetry_message telemetry_of(const frame *f)
 {
     rip_telemetry_message message;
@@ -502,6 +509,41 @@ static void test_app_telemetry_rate_and_counters(void)
     CHECK_INT(telemetry, 2);
 }
 
+static void test_app_records_every_step_with_the_counts_it_used(void)
+{
+    static rip_app app;
+    frame frames[16];
+    start_app(&app);
+    command(&app, RIP_COMMAND_RECORD, 1);
+    command(&app, RIP_COMMAND_ARM, 0);
+    host_uart_length = 0;
+    for (uint32_t step = 0; step < 3; ++step) {
+        sample(&app, step, 0.1f * (float)step, 3.0f);
+    }
+    int count = sent_frames(frames, 16);
+    int records = 0;
+    for (int i = 0; i < count; ++i) {
+        if (frames[i].type != RIP_MSG_RECORD) {
+            continue;
+        }
+        rip_record_message record = record_of(&frames[i]);
+        CHECK_INT(record.step, records);
+        CHECK_INT(record.arm_count, count_of(0.1f * (float)records));
+        CHECK_INT(record.pendulum_count, count_of(3.0f));
+        CHECK_INT(record.state, RIP_STATE_RUN);
+        CHECK(record.voltage >= -RIP_MAX_VOLTAGE_V && record.voltage <= RIP_MAX_VOLTAGE_V);
+        records++;
+    }
+    CHECK_INT(records, 3);
+    host_uart_length = 0;
+    command(&app, RIP_COMMAND_RECORD, 0);
+    sample(&app, 3, 0.0f, 3.0f);
+    count = sent_frames(frames, 16);
+    for (int i = 0; i < count; ++i) {
+        CHECK(frames[i].type != RIP_MSG_RECORD);
+    }
+}
+
 int main(void)
 {
     RUN(test_crc16_check_value);
@@ -520,6 +562,7 @@ int main(void)
     RUN(test_app_boots_into_fault_after_a_watchdog_reset);
     RUN(test_reset_after_a_restart_rezeroes_the_encoders_and_no_other_reset_does);
     RUN(test_app_telemetry_rate_and_counters);
+    RUN(test_app_records_every_step_with_the_counts_it_used);
     printf("core unit tests: %d checks, %d failures\n", unit_checks, unit_failures);
     return unit_failures;
 }

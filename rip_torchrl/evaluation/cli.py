@@ -4,6 +4,7 @@
     rip-eval policy=checkpoint path=<rip-train run dir | .pt>
     rip-eval policy=onnx path=actor.onnx episodes=20
     rip-eval sweep=robustness
+    rip-eval recording=rec.npz           # a firmware recording (rip-hil --record, rip-monitor --record)
 
 Writes to the Hydra run dir: `metrics.json`, `trajectories.png`, `swing_up.gif`,
 `training_curve.png` (checkpoint runs that logged returns), or for a sweep
@@ -28,6 +29,7 @@ from rip_torchrl.evaluation import plots, robustness
 from rip_torchrl.evaluation.files import write_json
 from rip_torchrl.evaluation.metrics import aggregate
 from rip_torchrl.evaluation.policies import PolicyError, load_policy
+from rip_torchrl.evaluation.recording import Recording, RecordingError
 from rip_torchrl.evaluation.report import format_table, metrics_payload
 from rip_torchrl.evaluation.rollout import Trajectories, run_episodes
 from rip_torchrl.plant.params import PlantConfigError, PlantParams
@@ -52,6 +54,7 @@ class EvalConfig:
     threads: int
     arm_travel: float
     plots: PlotConfig = field(default_factory=PlotConfig)
+    recording: str | None = None
 
     def __post_init__(self) -> None:
         if self.episodes < 1:
@@ -59,7 +62,7 @@ class EvalConfig:
 
     @classmethod
     def from_config(cls, cfg: DictConfig) -> EvalConfig:
-        top = {key: cfg[key] for key in ("policy", "path", "episodes", "seed", "threads", "arm_travel")}
+        top = {key: cfg[key] for key in ("policy", "path", "episodes", "seed", "threads", "arm_travel", "recording")}
         return build_dataclass(cls, {**top, "plots": build_dataclass(PlotConfig, cfg.plots, "plots")}, "eval")
 
 
@@ -82,6 +85,8 @@ def evaluate(cfg: DictConfig, out_dir: Path) -> dict:
     """The Table III evaluation (or the robustness sweep if `cfg.sweep` is set); returns the aggregates."""
     settings = EvalConfig.from_config(cfg)
     torch.set_num_threads(settings.threads)
+    if settings.recording is not None:
+        return evaluate_recording(cfg, settings, out_dir)
     sweep = build_dataclass(robustness.SweepConfig, cfg.sweep, "sweep") if cfg.get("sweep") else None
     episodes = sweep.episodes if sweep else settings.episodes
     env = make_env(cfg, batch_size=[episodes], seed=settings.seed)
@@ -116,6 +121,34 @@ def evaluate(cfg: DictConfig, out_dir: Path) -> dict:
     return summary
 
 
+def evaluate_recording(cfg: DictConfig, settings: EvalConfig, out_dir: Path) -> dict:
+    """Table III and the steady-state metrics of a firmware recording (what the firmware measured and
+    commanded), written as the same `metrics.json` as a simulated evaluation."""
+    recording = Recording.load(settings.recording)
+    trajectories = recording.trajectories()
+    per_episode = trajectories.metrics(settings.arm_travel)
+    summary = aggregate(per_episode)
+    runs = trajectories.states.shape[0]
+    print(format_table(summary, f"rip-eval: recording {settings.recording} ({recording.source}), {runs} runs"))
+    header = {
+        "policy": "recording",
+        "policy_name": f"recording ({recording.source})",
+        "path": settings.recording,
+        "plant": cfg.plant.get("name", "?"),
+        "episodes": runs,
+        "seed": None,
+        "period": trajectories.period,
+        "arm_travel": settings.arm_travel,
+        "config": OmegaConf.to_container(cfg, resolve=True),
+    }
+    write_json(out_dir / "metrics.json", metrics_payload(per_episode, trajectories.states[:, 0], header))
+    print(f"wrote {out_dir / 'metrics.json'}")
+    if settings.plots.trajectories:
+        highlight = median_episode(per_episode["swing_up_time"])
+        plots.plot_trajectories(trajectories, out_dir / "trajectories.png", highlight, settings.plots.max_episodes)
+    return summary
+
+
 def _plot(
     settings: EvalConfig, trajectories: Trajectories, swing_up_time: torch.Tensor, plant: PlantParams, out_dir: Path
 ) -> None:
@@ -139,7 +172,7 @@ def _plot(
 def main(cfg: DictConfig) -> None:
     try:
         evaluate(cfg, Path(HydraConfig.get().runtime.output_dir))
-    except (PolicyError, ConfigError, PlantConfigError, plots.PlotError) as error:
+    except (PolicyError, ConfigError, PlantConfigError, plots.PlotError, RecordingError) as error:
         raise SystemExit(f"rip-eval: error: {error}") from None
 
 

@@ -35,6 +35,7 @@ from rip_torchrl.envs.factory import make_base_env
 from rip_torchrl.evaluation.files import atomic_path, write_json
 from rip_torchrl.evaluation.metrics import aggregate
 from rip_torchrl.evaluation.plots import plot_trajectories
+from rip_torchrl.evaluation.recording import Recording
 from rip_torchrl.evaluation.report import format_table, metrics_payload
 from rip_torchrl.evaluation.rollout import Trajectories
 from rip_torchrl.hil.build import PRECISIONS, BuildError, build_image
@@ -154,6 +155,8 @@ def main(argv: Sequence[str] | None = None) -> None:
                         help="run against firmware already running on this serial port or pyserial URL "
                              "(/dev/ttyACM0, socket://host:port) instead of booting QEMU")  # fmt: skip
     parser.add_argument("--out", type=Path, default=Path("outputs/hil"), help="output directory")
+    parser.add_argument("--record", type=Path, default=None,
+                        help="also save the firmware's RECORD frames here (.npz, for rip-eval recording=)")  # fmt: skip
     parser.add_argument("--fault-demo", action="store_true", help="show the arm-limit fault path and exit")
     parser.add_argument(
         "--env",
@@ -177,7 +180,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         env = make_base_env(cfg, seed=args.seed)
         with firmware_link(args.port, elf, args.board) as (link, ready):
             check_firmware(ready, constants)
-            session = HilSession(link, ready, env, seed=args.seed)
+            session = HilSession(link, ready, env, seed=args.seed, record=args.record is not None)
             if args.fault_demo:
                 run_fault_demo(session)
                 return
@@ -200,6 +203,12 @@ def main(argv: Sequence[str] | None = None) -> None:
                   "link": {"frames_ok": counters.frames_ok, "dropped": counters.dropped}}  # fmt: skip
         write_json(args.out / "metrics.json", metrics_payload(per_episode, trajectory.states[:, 0], header))
         save_trajectories(trajectory, args.out / "trajectories.npz")
+        if args.record is not None:
+            runs = [episode.records for episode in episodes]
+            recording = Recording.from_records(runs, env.period, ready.counts_per_revolution, ready.board,
+                                               ready.config_id, "rip-hil")  # fmt: skip
+            recording.save(args.record)
+            print(f"wrote {args.record}: {len(episodes)} runs recorded by the firmware")
         plot_trajectories(trajectory, args.out / "trajectories.png", highlight=0)
         print(f"wrote {args.out}/metrics.json, trajectories.npz, trajectories.png")
     except (BuildError, ConfigError, PlantConfigError, HilError, LinkError, HydraException, FileNotFoundError) as error:

@@ -28,6 +28,7 @@ from rip_torchrl.hil.protocol import (
     FaultReport,
     Mode,
     Ready,
+    Record,
     Sensor,
     State,
     Telemetry,
@@ -78,6 +79,7 @@ class HilEpisode:
     firmware_states: Tensor
     terminated: bool
     faults: list[FaultReport] = field(default_factory=list)
+    records: list[Record] = field(default_factory=list)  # the firmware's RECORD frames, if it was recording
 
     @property
     def steps(self) -> int:
@@ -100,7 +102,8 @@ class HilSession:
     """Episodes over one link to the firmware that sent `ready`. `env` supplies the plant (simulator,
     nominal coefficients, sensor model, episode length, arm limit); `seed` seeds the sensor noise."""
 
-    def __init__(self, link: SerialLink, ready: Ready, env: RotaryPendulumEnv, seed: int = 0) -> None:
+    def __init__(self, link: SerialLink, ready: Ready, env: RotaryPendulumEnv, seed: int = 0,
+                 record: bool = False) -> None:  # fmt: skip
         if env.batch_size != torch.Size([]):
             raise ValueError(f"HilSession: env batch_size must be (), got {tuple(env.batch_size)}")
         if env.sensors.counts_per_revolution == 0:
@@ -120,6 +123,8 @@ class HilSession:
         self._expect(self.link.command(Command.RESET), "RESET")
         self._expect(self.link.command(Command.MODE, Mode.HIL), "MODE HIL")
         self._expect(self.link.command(Command.TELEMETRY, 1), "TELEMETRY 1")
+        self.record = record
+        self._expect(self.link.command(Command.RECORD, int(record)), f"RECORD {int(record)}")
 
     def _expect(self, status, what: str) -> None:
         if not status.accepted:
@@ -133,14 +138,15 @@ class HilSession:
         arm, pendulum = torch.round(measured / self.resolution).to(torch.int64).tolist()
         return arm, pendulum
 
-    def exchange(self, step: int, state: Tensor) -> tuple[Action, Telemetry, list[FaultReport]]:
-        """One lock-step: counts out, the firmware's ACTION (and its telemetry, fault reports) back."""
+    def exchange(self, step: int, state: Tensor) -> tuple[Action, Telemetry, list[FaultReport], Record | None]:
+        """One lock-step: counts out, the firmware's ACTION (and its telemetry, fault reports, record) back."""
         arm, pendulum = self.counts(state)
         self.link.send(Sensor(step, arm, pendulum))
         action: Action | None = None
         telemetry: Telemetry | None = None
+        record: Record | None = None
         faults: list[FaultReport] = []
-        while action is None or telemetry is None:
+        while action is None or telemetry is None or (self.record and record is None):
             message = self.link.receive(REPLY_TIMEOUT)
             if message is None:
                 raise LinkError(f"step {step}: no reply from the firmware within {REPLY_TIMEOUT} s")
@@ -150,9 +156,11 @@ class HilSession:
                 telemetry = message
                 if self.telemetry_sink is not None:
                     self.telemetry_sink(message)
+            elif isinstance(message, Record) and message.step == step:
+                record = message
             elif isinstance(message, FaultReport):
                 faults.append(message)
-        return action, telemetry, faults
+        return action, telemetry, faults, record
 
     def run_episode(
         self,
@@ -181,10 +189,12 @@ class HilSession:
         state = initial_state.to(env.state_dtype).clone()
         states, actions, voltages, observations, firmware_states = [state], [], [], [], []
         faults: list[FaultReport] = []
+        records: list[Record] = []
         terminated = False
         for step in range(steps):
-            action, telemetry, step_faults = self.exchange(step, state)
+            action, telemetry, step_faults, record = self.exchange(step, state)
             faults += step_faults
+            records += [record] if record is not None else []
             voltage = action.voltage
             if voltage_override is not None and (override := voltage_override(step, state)) is not None:
                 voltage = override
@@ -210,6 +220,7 @@ class HilSession:
             firmware_states=torch.tensor(firmware_states, dtype=torch.int64),
             terminated=terminated,
             faults=faults,
+            records=records,
         )
 
 

@@ -26,11 +26,22 @@ from hydra.errors import HydraException
 
 from rip_torchrl.envs.factory import make_base_env
 from rip_torchrl.evaluation.files import write_text
+from rip_torchrl.evaluation.recording import Recording
 from rip_torchrl.hil.build import PRECISIONS, BuildError, build_image
 from rip_torchrl.hil.constants import firmware_config
 from rip_torchrl.hil.link import DEFAULT_BAUDRATE, LinkError, SerialLink, TerminatedError, stop_on_sigterm
 from rip_torchrl.hil.loop import HilSession
-from rip_torchrl.hil.protocol import Command, CommandMessage, Fault, FaultReport, State, Status, Telemetry
+from rip_torchrl.hil.protocol import (
+    Command,
+    CommandMessage,
+    Fault,
+    FaultReport,
+    Ready,
+    Record,
+    State,
+    Status,
+    Telemetry,
+)
 from rip_torchrl.hil.qemu import QemuFirmware
 from rip_torchrl.interface.observation import OBSERVATION_DIM, OBSERVATION_KEYS
 
@@ -59,12 +70,16 @@ class Recorder:
                  period: float = 0.005) -> None:  # fmt: skip
         self.stream = stream
         self.rows: list[Telemetry] = []
+        self.records: list[Record] = []  # the firmware's RECORD frames (--record)
+        self.ready: Ready | None = None
         self.plot_path, self.plot_every, self.period = plot_path, plot_every, period
         self._plotted_at = time.monotonic()
         print(",".join(COLUMNS), file=stream, flush=True)
 
-    def __call__(self, message: Telemetry | FaultReport | Status) -> None:
-        if isinstance(message, Telemetry):
+    def __call__(self, message: Telemetry | FaultReport | Status | Record) -> None:
+        if isinstance(message, Record):
+            self.records.append(message)
+        elif isinstance(message, Telemetry):
             self.rows.append(message)
             print(telemetry_row(message), file=self.stream, flush=True)
             if self.plot_path and time.monotonic() - self._plotted_at >= self.plot_every:
@@ -112,10 +127,15 @@ class Recorder:
 KEEPALIVE_PERIOD = 0.02  # s
 
 
-def stream_port(link: SerialLink, recorder: Recorder, duration: float, rate: int, arm: bool) -> None:
-    """Ask for telemetry every `rate`-th step (optionally ARM), then record for `duration` s (inf: until
-    Ctrl-C) while sending a PING every KEEPALIVE_PERIOD; DISARM at the end if it armed."""
+def stream_port(link: SerialLink, recorder: Recorder, duration: float, rate: int, arm: bool,
+                record: bool = False) -> None:  # fmt: skip
+    """Ask for telemetry every `rate`-th step (and with `record` a RECORD frame every step; optionally ARM),
+    then record for `duration` s (inf: until Ctrl-C) while sending a PING every KEEPALIVE_PERIOD; DISARM at
+    the end if it armed."""
+    recorder.ready = link.request_ready()
     recorder(link.command(Command.TELEMETRY, rate))
+    if record:
+        recorder(link.command(Command.RECORD, 1))
     if arm:
         recorder(link.command(Command.ARM))
     give_up = time.monotonic() + duration
@@ -128,11 +148,13 @@ def stream_port(link: SerialLink, recorder: Recorder, duration: float, rate: int
             message = link.receive(timeout=max(0.0, min(next_ping, give_up) - time.monotonic()))
             if isinstance(message, Status) and message.accepted:
                 continue  # the PINGs' replies
-            if isinstance(message, Telemetry | FaultReport | Status):
+            if isinstance(message, Telemetry | FaultReport | Status | Record):
                 recorder(message)
     finally:
         if arm:
             recorder(link.command(Command.DISARM))
+        if record:
+            link.command(Command.RECORD, 0)
 
 
 def stream_qemu(recorder: Recorder, precision: str, steps: int, seed: int, overrides: Sequence[str]) -> float:
@@ -140,12 +162,24 @@ def stream_qemu(recorder: Recorder, precision: str, steps: int, seed: int, overr
     cfg = firmware_config(overrides)
     env = make_base_env(cfg, seed=seed)
     with QemuFirmware(build_image("qemu", precision, config=overrides)) as firmware:
-        session = HilSession(firmware.link, firmware.ready, env, seed=seed)
+        session = HilSession(firmware.link, firmware.ready, env, seed=seed, record=True)
         session.telemetry_sink = recorder
+        recorder.ready = firmware.ready
         episode = session.run_episode(env.reset()["state"], steps=steps)
-        for report in episode.faults:
-            recorder(report)
+        for message in [*episode.faults, *episode.records]:
+            recorder(message)
     return env.period
+
+
+def save_recording(recorder: Recorder, path: Path) -> None:
+    """The RECORD frames as one run of a recording file (`rip_torchrl.evaluation.recording`)."""
+    ready = recorder.ready
+    if ready is None or not recorder.records:
+        raise SystemExit(f"rip-monitor: error: --record {path}: the firmware sent no RECORD frames")
+    recording = Recording.from_records([recorder.records], ready.period_us * 1e-6, ready.counts_per_revolution,
+                                       ready.board, ready.config_id, "rip-monitor")  # fmt: skip
+    recording.save(path)
+    print(f"# wrote {path}: {len(recorder.records)} steps", file=sys.stderr)
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -168,6 +202,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--csv", type=Path, default=None, help="also write the telemetry to this CSV file")
     parser.add_argument("--plot", type=Path, default=None, help="plot the telemetry to this PNG, redrawn as it comes")
     parser.add_argument("--plot-every", type=float, default=2.0, help="seconds between redraws of --plot")
+    parser.add_argument(
+        "--record", type=Path, default=None, help="also save every control step to this .npz (rip-eval recording=)"
+    )
     parser.add_argument("overrides", nargs="*", help="--qemu: Hydra overrides (plant=...)")
     args = parser.parse_args(argv)
     if not 1 <= args.rate <= 255:
@@ -182,13 +219,15 @@ def main(argv: Sequence[str] | None = None) -> None:
             recorder.period = stream_qemu(recorder, args.precision, args.steps, args.seed, args.overrides)
         else:
             with SerialLink.open(args.url, args.baudrate) as link:
-                stream_port(link, recorder, args.duration, args.rate, args.arm)
+                stream_port(link, recorder, args.duration, args.rate, args.arm, record=args.record is not None)
     except (KeyboardInterrupt, TerminatedError):
         pass  # what was recorded is still written below
     except (BuildError, LinkError, HydraException, FileNotFoundError) as error:
         raise SystemExit(f"rip-monitor: error: {error}") from None
     if args.csv:
         write_text(args.csv, recorder.csv())
+    if args.record is not None:
+        save_recording(recorder, args.record)
     if args.plot and recorder.rows:
         recorder.plot(args.plot, recorder.period)
 

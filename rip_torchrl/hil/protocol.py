@@ -150,6 +150,7 @@ Action = message_class("Action", MESSAGE_BY_NAME["ACTION"])
 Telemetry = message_class("Telemetry", MESSAGE_BY_NAME["TELEMETRY"])
 Status = message_class("Status", MESSAGE_BY_NAME["STATUS"])
 FaultReport = message_class("FaultReport", MESSAGE_BY_NAME["FAULT"])
+Record = message_class("Record", MESSAGE_BY_NAME["RECORD"])
 _CommandFields = message_class("CommandMessage", MESSAGE_BY_NAME["COMMAND"])
 
 
@@ -162,7 +163,7 @@ class CommandMessage(_CommandFields):
 
 Message = MessageBase
 MESSAGE_CLASSES: dict[int, type[MessageBase]] = {
-    cls.TYPE: cls for cls in (Ready, Sensor, Action, Telemetry, CommandMessage, Status, FaultReport)
+    cls.TYPE: cls for cls in (Ready, Sensor, Action, Telemetry, CommandMessage, Status, FaultReport, Record)
 }
 BODY_SIZES: dict[int, int] = {type_: cls.SPEC.body_size for type_, cls in MESSAGE_CLASSES.items()}
 

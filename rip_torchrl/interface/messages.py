@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 from rip_torchrl.interface.observation import OBSERVATION_DIM
 
-PROTOCOL_VERSION = 2  # 2: COMMAND READY, fault RESTART. Any change to this table changes it (PROTOCOL.md)
+PROTOCOL_VERSION = 3  # 3: RECORD; 2: COMMAND READY, fault RESTART. Any change to this table changes it (PROTOCOL.md)
 MAX_BODY = 56  # bytes; the largest body below must fit
 FRAME_OVERHEAD = 4  # version, type, crc16
 
@@ -141,6 +141,16 @@ MESSAGES: tuple[MessageSpec, ...] = (
         Field("step", "u32", "control step number"),
         Field("arm_angle", "f32", "measured arm angle (rad)"),
     )),
+    MessageSpec("RECORD", 0x08, "firmware", "every control step while COMMAND RECORD is on: what a recording keeps "
+                "(small enough for 200 Hz at 115200 baud)", (
+        Field("step", "u32", "control step number"),
+        Field("arm_count", "i32", "arm encoder count the step used"),
+        Field("pendulum_count", "i32", "pendulum encoder count the step used (0 upright)"),
+        Field("voltage", "f32", "the voltage the step commanded (V), 0 outside RUN"),
+        Field("step_us", "u16", "this step's duration on the target (us), saturated at 65535"),
+        Field("state", "u8", "a State, after the step"),
+        Field("faults", "u8", "the latched Fault bits, after the step"),
+    )),
 )  # fmt: skip
 
 ENUMERATIONS: tuple[Enumeration, ...] = (
@@ -165,6 +175,7 @@ ENUMERATIONS: tuple[Enumeration, ...] = (
         ("PING", 5, "keeps a supervised link alive"),
         ("TELEMETRY", 6, "argument: send telemetry every n-th step, 0 = off"),
         ("READY", 7, "send the READY frame again: a host attaching to a board that booted earlier"),
+        ("RECORD", 8, "argument: 1 sends a RECORD frame every control step, 0 stops"),
     )),
     Enumeration("Mode", "where the samples come from, and whether host silence is a fault", (
         ("LOCAL", 0, "board encoders, no link supervision"),

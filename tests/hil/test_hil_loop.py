@@ -118,7 +118,7 @@ def test_silent_host_latches_link_loss(firmware, plant_env):
     assert firmware.link.command(Command.ARM).state == State.RUN
     report = firmware.link.wait_for(FaultReport, timeout=120.0)
     assert report.faults == Fault.LINK_LOSS
-    action, _, _ = session.exchange(1, torch.tensor([0.0, np.pi, 0.0, 0.0, 0.0]))
+    action, _, _, _ = session.exchange(1, torch.tensor([0.0, np.pi, 0.0, 0.0, 0.0]))
     assert action.state == State.FAULT and action.voltage == 0.0
     firmware.link.command(Command.RESET)
 

@@ -5,6 +5,7 @@ rip-hil (the fault demo and a short run writing rip-eval's files)."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -13,9 +14,13 @@ import time
 
 import numpy as np
 import pytest
+import torch
 
+from rip_torchrl.evaluation.cli import compose_eval_config, evaluate
+from rip_torchrl.evaluation.metrics import aggregate, episode_metrics
 from rip_torchrl.hil import cli, flash, monitor
 from rip_torchrl.hil.build import image_path
+from rip_torchrl.hil.constants import FirmwareConstants
 from rip_torchrl.hil.qemu import free_tcp_port
 
 BIN = f"{sys.prefix}/bin"
@@ -215,3 +220,24 @@ def test_a_policy_directory_with_spaces_is_refused_naming_it(tmp_path):
     (spaced / "rip_policy.h").write_text("")
     with pytest.raises(SystemExit, match=r"policy_dir = .*my policy: make cannot build from a path with spaces"):
         cli.main(["--policy-dir", str(spaced)])
+
+
+def test_rip_eval_of_a_firmware_recording_gives_the_metrics_of_the_run_it_recorded(qemu_image, tmp_path):
+    """rip-hil --record in QEMU, then rip-eval recording=: every metric equals rip-eval's metrics of the same
+    simulated run seen through the encoders (the angles the firmware measured, the voltages it commanded)."""
+    out, record = tmp_path / "hil", tmp_path / "recording.npz"
+    cli.main(["--episodes", "2", "--steps", "700", "--elf", str(qemu_image), "--out", str(out),
+              "--record", str(record)])  # fmt: skip
+    summary = evaluate(compose_eval_config([f"recording={record}", "plots.trajectories=false"]), tmp_path / "eval")
+    assert json.loads((tmp_path / "eval" / "metrics.json").read_text())["policy"] == "recording"
+    simulated = np.load(out / "trajectories.npz")
+    states = torch.from_numpy(simulated["states"][:, :700])
+    sensors = FirmwareConstants.from_config(cli.firmware_config()).sensors
+    measured = states.clone()
+    measured[..., :2] = sensors.measure_angles(states[..., :2], torch.Generator())
+    reference = aggregate(episode_metrics(measured, torch.from_numpy(simulated["voltages"][:, :699]), 0.005))
+    assert summary["success"]["rate"] == reference["success"]["rate"] == 1.0
+    for name, values in reference.items():
+        for statistic, value in values.items():
+            recorded = summary[name][statistic]
+            assert (math.isnan(value) and math.isnan(recorded)) or abs(recorded - value) <= 1e-6, (name, statistic)
