@@ -10,7 +10,7 @@ from torch import Tensor
 from torchrl.envs import TransformedEnv
 
 from rip_torchrl.evaluation.metrics import ARM_TRAVEL, episode_metrics, valid_from_done
-from rip_torchrl.evaluation.policies import Policy
+from rip_torchrl.evaluation.policies import Policy, PolicyError
 
 
 @dataclass(frozen=True)
@@ -48,7 +48,13 @@ def run_episodes(env: TransformedEnv, policy: Policy, seed: int) -> Trajectories
     """One episode per env row from the resets drawn with `seed`, `policy` acting each step."""
 
     def act(tensordict: TensorDictBase) -> TensorDictBase:
-        tensordict["action"] = policy(tensordict).to(env.action_spec.dtype)
+        action = policy(tensordict).to(env.action_spec.dtype)
+        finite = torch.isfinite(action).reshape(action.shape[0], -1).all(-1)
+        if not bool(finite.all()):
+            step = int(tensordict["step_count"].reshape(-1)[~finite][0])
+            raise PolicyError(f"{policy.name}: returned a non-finite action at step {step} "
+                              f"({int((~finite).sum())} of {finite.numel()} episodes)")  # fmt: skip
+        tensordict["action"] = action
         return tensordict
 
     env.set_seed(seed)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import os
 import pickle
 from pathlib import Path
@@ -14,20 +15,43 @@ class CheckpointError(RuntimeError):
     """A checkpoint file is missing or cannot be read."""
 
 
+_NO_ROOM = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
+
+
 def atomic_save(payload: Any, path: Path) -> None:
-    """`torch.save` that never leaves a truncated `path`: a reader sees the old file or the new one."""
+    """`torch.save` that never leaves a truncated `path`: a reader sees the old file or the new one. A write
+    that fails (a full disk) removes its temporary file and raises CheckpointError naming the cause."""
     path = Path(path)
     temporary = path.with_name(f".{path.name}.tmp")
-    with open(temporary, "wb") as handle:
-        torch.save(payload, handle)
-        handle.flush()
-        os.fsync(handle.fileno())
+    try:
+        with open(temporary, "wb") as handle:
+            torch.save(payload, handle)
+            handle.flush()
+            os.fsync(handle.fileno())
+    except BaseException as error:
+        temporary.unlink(missing_ok=True)
+        cause = _os_error(error)
+        if cause is None:
+            raise
+        hint = " (the disk or a quota is full?)" if cause.errno in _NO_ROOM else ""
+        raise CheckpointError(
+            f"{path}: cannot write the checkpoint: {cause.strerror}{hint}; the previous checkpoint is kept"
+        ) from None
     os.replace(temporary, path)
     directory = os.open(path.parent, os.O_RDONLY)
     try:
         os.fsync(directory)
     finally:
         os.close(directory)
+
+
+def _os_error(error: BaseException) -> OSError | None:
+    """The OSError behind `error` (torch's writer wraps it in a RuntimeError), if there is one."""
+    while error is not None:
+        if isinstance(error, OSError):
+            return error
+        error = error.__cause__ or error.__context__
+    return None
 
 
 def load(path: Path) -> dict[str, Any]:

@@ -12,6 +12,7 @@ from tensordict import TensorDict
 from rip_torchrl.config import compose_config
 from rip_torchrl.control.baseline import EnergySwingUpLQR
 from rip_torchrl.envs.factory import make_env
+from rip_torchrl.evaluation.cli import compose_eval_config, evaluate
 from rip_torchrl.evaluation.policies import PolicyError, load_policy
 from rip_torchrl.export.c_codegen import (
     FLOAT_SOURCE_NAME,
@@ -131,3 +132,21 @@ def test_baseline_reads_what_the_sensors_report():
     torch.testing.assert_close(policy(td), controller(measured))
     assert not torch.allclose(policy(td), controller(td["state"])), "64-count encoders should change the action"
     assert np.isfinite(policy(td).numpy()).all()
+
+
+def test_a_policy_that_returns_nan_is_one_error_naming_it_and_the_step(tmp_path):
+    graph = helper.make_graph(
+        [helper.make_node("MatMul", ["observation", "weight"], ["action"])],
+        "nan_actor",
+        [helper.make_tensor_value_info("observation", TensorProto.FLOAT, ["N", 7])],
+        [helper.make_tensor_value_info("action", TensorProto.FLOAT, ["N", 1])],
+        [numpy_helper.from_array(np.full((7, 1), np.nan, dtype=np.float32), "weight")],
+    )
+    path = tmp_path / "nan_actor.onnx"
+    path.write_bytes(helper.make_model(graph, opset_imports=[helper.make_opsetid("", 18)]).SerializeToString())
+    cfg = compose_eval_config(["policy=onnx", f"path={path}", "episodes=3", "plots.trajectories=false",
+                               "plots.animation=false"])  # fmt: skip
+    with pytest.raises(
+        PolicyError, match=r"nan_actor.onnx: returned a non-finite action at step 0 \(3 of 3 episodes\)"
+    ):
+        evaluate(cfg, tmp_path / "eval")

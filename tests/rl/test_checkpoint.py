@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import resource
+import signal
+import subprocess
+import sys
+
 import pytest
 import torch
 
@@ -36,3 +41,33 @@ def test_a_file_that_is_not_a_torch_file_is_named(tmp_path):
     (tmp_path / "last.pt").write_text("not a torch file")
     with pytest.raises(checkpoint.CheckpointError, match=r"last\.pt: cannot read checkpoint \(not a torch file\)$"):
         checkpoint.load(tmp_path / "last.pt")
+
+
+def _with_file_size_limit(limit_bytes: int):
+    """preexec_fn: a process that may write no file beyond `limit_bytes` (EFBIG, as a full disk gives ENOSPC)."""
+
+    def limit() -> None:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+
+    return limit
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="RLIMIT_FSIZE")
+def test_a_checkpoint_that_does_not_fit_is_one_error_and_leaves_no_partial_file(tmp_path):
+    script = (
+        "import sys, torch\n"
+        "from rip_torchrl.rl import checkpoint\n"
+        "try:\n"
+        f"    checkpoint.atomic_save({{'weights': torch.zeros(1_000_000)}}, {str(tmp_path / 'last.pt')!r})\n"
+        "except checkpoint.CheckpointError as error:\n"
+        "    sys.exit(f'error: {error}')\n"
+    )
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                            preexec_fn=_with_file_size_limit(1_000_000))  # fmt: skip
+    assert result.returncode == 1, result.stderr[-2000:]
+    assert result.stderr.strip() == (
+        f"error: {tmp_path / 'last.pt'}: cannot write the checkpoint: File too large (the disk or a quota is full?); "
+        "the previous checkpoint is kept"
+    )
+    assert list(tmp_path.iterdir()) == [], "a partial temporary file was left behind"
