@@ -236,6 +236,16 @@ void rip_app_receive_byte(rip_app *app, uint8_t byte)
         handle_command(app, (rip_command)command.command, command.argument);
         break;
     }
+    case RIP_MSG_EXCITE: {
+        rip_excite_message request;
+        rip_excite_unpack(decoder->body, &request);
+        bool accepted = rip_controller_excite(&app->controller, &request);
+        if (accepted) {
+            app->step = 0;
+        }
+        send_status(app, accepted);
+        break;
+    }
     case RIP_MSG_SENSOR:
         if (app->mode == RIP_MODE_HIL) {
             rip_sensor_message sensor;

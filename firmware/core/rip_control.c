@@ -89,6 +89,7 @@ void rip_controller_init(rip_controller *controller)
     controller->faults = 0;
     controller->previous_action = 0.0f;
     rip_filter_reset(&controller->filter);
+    rip_excitation_stop(&controller->excitation);
 }
 
 bool rip_controller_command(rip_controller *controller, rip_command command)
@@ -106,6 +107,7 @@ bool rip_controller_command(rip_controller *controller, rip_command command)
     case RIP_COMMAND_DISARM:
         if (controller->state == RIP_STATE_RUN) {
             controller->state = RIP_STATE_IDLE;
+            rip_excitation_stop(&controller->excitation);
         }
         return controller->state == RIP_STATE_IDLE;
     case RIP_COMMAND_RESET:
@@ -116,12 +118,24 @@ bool rip_controller_command(rip_controller *controller, rip_command command)
     }
 }
 
+bool rip_controller_excite(rip_controller *controller, const rip_excite_message *request)
+{
+    if (controller->state != RIP_STATE_IDLE || !rip_excitation_start(&controller->excitation, request)) {
+        return false;
+    }
+    rip_filter_reset(&controller->filter);
+    controller->previous_action = 0.0f;
+    controller->state = RIP_STATE_RUN;
+    return true;
+}
+
 uint8_t rip_controller_raise(rip_controller *controller, uint8_t faults)
 {
     uint8_t fresh = (uint8_t)(faults & ~controller->faults);
     if (faults) {
         controller->faults |= faults;
         controller->state = RIP_STATE_FAULT;
+        rip_excitation_stop(&controller->excitation);
     }
     return fresh;
 }
@@ -137,7 +151,14 @@ void rip_controller_step(rip_controller *controller, int32_t arm_count, int32_t 
     if (controller->state == RIP_STATE_RUN && fabsf(angle[0]) > RIP_ARM_LIMIT_RAD) {
         out->new_faults |= rip_controller_raise(controller, RIP_FAULT_ARM_LIMIT);
     }
-    if (controller->state == RIP_STATE_RUN) {
+    if (controller->state == RIP_STATE_RUN && controller->excitation.signal != 0) {
+        if (rip_excitation_running(&controller->excitation)) {
+            out->action = rip_excitation_next(&controller->excitation);
+        } else { /* the excitation has ended: back to IDLE, motor off */
+            rip_excitation_stop(&controller->excitation);
+            controller->state = RIP_STATE_IDLE;
+        }
+    } else if (controller->state == RIP_STATE_RUN) {
         rip_trace_policy_begin();
         float action = rip_policy_act(out->observation);
         rip_trace_policy_end();

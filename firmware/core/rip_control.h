@@ -13,6 +13,8 @@
 /* States, faults, commands, modes and RIP_OBSERVATION_DIM: the generated protocol table. */
 #include "rip_messages.h"
 
+#include "rip_excitation.h"
+
 /* Filtered finite difference, the same filter as rip_torchrl.plant.sensors.SensorModel:
  * v_k = a v_{k-1} + (1 - a) (angle_k - angle_{k-1}) / Ts, starting at rest on the first sample. */
 typedef struct {
@@ -31,6 +33,7 @@ typedef struct {
     uint8_t faults;
     float previous_action;
     rip_velocity_filter filter;
+    rip_exciter excitation; /* runs in RUN in place of the policy while its signal is set */
 } rip_controller;
 
 typedef struct {
@@ -53,6 +56,9 @@ rip_pwm rip_pwm_from_voltage(float voltage, float supply_voltage, uint16_t max_c
 void rip_controller_init(rip_controller *controller);
 /* Apply a command (not MODE/PING/TELEMETRY/READY, which the app handles). Returns true if accepted. */
 bool rip_controller_command(rip_controller *controller, rip_command command);
+/* EXCITE from IDLE: RUN with the excitation in place of the policy until its duration ends (then IDLE).
+ * Returns true if accepted (IDLE and valid parameters). */
+bool rip_controller_excite(rip_controller *controller, const rip_excite_message *request);
 /* Latch faults: state FAULT, motor off. Returns the bits that were not latched before. */
 uint8_t rip_controller_raise(rip_controller *controller, uint8_t faults);
 /* One control period from raw encoder counts. */

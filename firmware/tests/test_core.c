@@ -253,6 +253,90 @@ static void test_step_acts_only_in_run_and_latches_the_arm_limit(void)
     CHECK(out.voltage == 0.0f);
 }
 
+static rip_excite_message prbs_request(float amplitude_v, uint32_t steps, uint16_t hold)
+{
+    rip_excite_message request = {RIP_EXCITATION_PRBS, amplitude_v, steps, hold, 7u, 0.0f, 0.0f};
+    return request;
+}
+
+static void test_excitation_prbs_holds_plus_minus_the_clamped_amplitude_then_goes_idle(void)
+{
+    rip_controller controller;
+    rip_controller_init(&controller);
+    rip_excite_message request = prbs_request(1000.0f, 50u, 2u); /* far above the clamp */
+    CHECK(rip_controller_excite(&controller, &request));
+    CHECK_INT(controller.state, RIP_STATE_RUN);
+    rip_step_output out;
+    float previous = 0.0f;
+    int positive = 0, negative = 0;
+    for (int step = 0; step < 50; ++step) {
+        rip_controller_step(&controller, 0, (int32_t)RIP_COUNTS_PER_REVOLUTION / 2, &out);
+        CHECK(out.action == RIP_EXCITATION_MAX_FRACTION || out.action == -RIP_EXCITATION_MAX_FRACTION);
+        CHECK_NEAR(out.voltage, out.action * RIP_MAX_VOLTAGE_V, 0.0);
+        if (step % 2 == 1) {
+            CHECK(out.action == previous); /* each bit held for hold_steps */
+        }
+        positive += out.action > 0.0f;
+        negative += out.action < 0.0f;
+        previous = out.action;
+    }
+    CHECK(positive > 5 && negative > 5);
+    rip_controller_step(&controller, 0, (int32_t)RIP_COUNTS_PER_REVOLUTION / 2, &out);
+    CHECK_INT(controller.state, RIP_STATE_IDLE); /* the duration is over: motor off, waiting */
+    CHECK(out.voltage == 0.0f);
+}
+
+static void test_excitation_chirp_stays_within_its_amplitude_and_bad_requests_are_refused(void)
+{
+    rip_controller controller;
+    rip_controller_init(&controller);
+    rip_excite_message chirp = {RIP_EXCITATION_CHIRP, 6.0f, 400u, 0u, 0u, 1.0f, 20.0f};
+    CHECK(rip_controller_excite(&controller, &chirp));
+    rip_step_output out;
+    float largest = 0.0f;
+    for (int step = 0; step < 400; ++step) {
+        rip_controller_step(&controller, 0, (int32_t)RIP_COUNTS_PER_REVOLUTION / 2, &out);
+        if (step == 0) {
+            CHECK(out.voltage == 0.0f); /* sin(0) */
+        }
+        largest = fabsf(out.voltage) > largest ? fabsf(out.voltage) : largest;
+    }
+    CHECK(largest <= 6.0f + 1e-4f && largest > 5.9f);
+    CHECK(!rip_controller_excite(&controller, &chirp)); /* still RUN until the next step ends it */
+    rip_controller_step(&controller, 0, (int32_t)RIP_COUNTS_PER_REVOLUTION / 2, &out);
+    CHECK_INT(controller.state, RIP_STATE_IDLE);
+
+    rip_excite_message bad[] = {
+        prbs_request(NAN, 10u, 1u), prbs_request(-1.0f, 10u, 1u), prbs_request(6.0f, 0u, 1u),
+        prbs_request(6.0f, RIP_EXCITATION_MAX_STEPS + 1u, 1u), prbs_request(6.0f, 10u, 0u),
+        {RIP_EXCITATION_CHIRP, 6.0f, 10u, 0u, 0u, 1.0f, 0.6f / RIP_PERIOD_S}, /* above half the control rate */
+        {RIP_EXCITATION_CHIRP, 6.0f, 10u, 0u, 0u, 0.0f, 5.0f},
+        {3u, 6.0f, 10u, 1u, 0u, 0.0f, 0.0f}, /* no such signal */
+    };
+    for (size_t i = 0; i < sizeof(bad) / sizeof(bad[0]); ++i) {
+        CHECK(!rip_controller_excite(&controller, &bad[i]));
+        CHECK_INT(controller.state, RIP_STATE_IDLE);
+    }
+    rip_controller_command(&controller, RIP_COMMAND_ARM);
+    rip_excite_message good = prbs_request(6.0f, 10u, 1u);
+    CHECK(!rip_controller_excite(&controller, &good)); /* only from IDLE: never over a running policy */
+}
+
+static void test_excitation_keeps_the_arm_limit_fault(void)
+{
+    rip_controller controller;
+    rip_controller_init(&controller);
+    rip_excite_message request = prbs_request(6.0f, 100u, 5u);
+    CHECK(rip_controller_excite(&controller, &request));
+    rip_step_output out;
+    rip_controller_step(&controller, 0, (int32_t)RIP_COUNTS_PER_REVOLUTION / 2, &out);
+    rip_controller_step(&controller, count_of(RIP_ARM_LIMIT_RAD + 0.01f), (int32_t)RIP_COUNTS_PER_REVOLUTION / 2,
+                        &out);
+    CHECK_INT(out.new_faults, RIP_FAULT_ARM_LIMIT);
+    CHECK_INT(controller.state, RIP_STATE_FAULT);
+    CHECK(out.voltage == 0.0f && !rip_excitation_running(&controller.excitation));
+}
+
 static void send_to_app(rip_app *app, uint8_t type, const uint8_t *body, size_t length)
 {
     uint8_t wire[RIP_MAX_WIRE];
@@ -544,6 +628,27 @@ static void test_app_records_every_step_with_the_counts_it_used(void)
     }
 }
 
+static void test_app_excite_frame_is_answered_and_starts_at_step_0(void)
+{
+    static rip_app app;
+    frame frames[8];
+    start_app(&app);
+    rip_excite_message request = prbs_request(6.0f, 20u, 1u);
+    uint8_t body[RIP_EXCITE_BODY];
+    rip_excite_pack(&request, body);
+    host_uart_length = 0;
+    send_to_app(&app, RIP_MSG_EXCITE, body, sizeof(body));
+    CHECK_INT(sent_frames(frames, 8), 1);
+    CHECK_INT(frames[0].type, RIP_MSG_STATUS);
+    CHECK_INT(status_of(&frames[0]).accepted, 1);
+    CHECK_INT(status_of(&frames[0]).state, RIP_STATE_RUN);
+    host_uart_length = 0;
+    sample(&app, 0, 0.0f, 3.0f);
+    sent_frames(frames, 8);
+    CHECK_INT(frames[0].type, RIP_MSG_ACTION);
+    CHECK_NEAR(fabsf(action_of(&frames[0]).voltage), 6.0, 1e-5);
+}
+
 int main(void)
 {
     RUN(test_crc16_check_value);
@@ -563,6 +668,10 @@ int main(void)
     RUN(test_reset_after_a_restart_rezeroes_the_encoders_and_no_other_reset_does);
     RUN(test_app_telemetry_rate_and_counters);
     RUN(test_app_records_every_step_with_the_counts_it_used);
+    RUN(test_excitation_prbs_holds_plus_minus_the_clamped_amplitude_then_goes_idle);
+    RUN(test_excitation_chirp_stays_within_its_amplitude_and_bad_requests_are_refused);
+    RUN(test_excitation_keeps_the_arm_limit_fault);
+    RUN(test_app_excite_frame_is_answered_and_starts_at_step_0);
     printf("core unit tests: %d checks, %d failures\n", unit_checks, unit_failures);
     return unit_failures;
 }

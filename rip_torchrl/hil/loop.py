@@ -24,6 +24,7 @@ from rip_torchrl.hil.link import LinkError, SerialLink
 from rip_torchrl.hil.protocol import (
     Action,
     Command,
+    Excite,
     Fault,
     FaultReport,
     Mode,
@@ -31,6 +32,7 @@ from rip_torchrl.hil.protocol import (
     Record,
     Sensor,
     State,
+    Status,
     Telemetry,
 )
 from rip_torchrl.interface.observation import OBSERVATION_DIM
@@ -169,12 +171,15 @@ class HilSession:
         stop_on_termination: bool = True,
         voltage_override: Callable[[int, Tensor], float | None] | None = None,
         conditions: EpisodeConditions | None = None,
+        excitation: Excite | None = None,
     ) -> HilEpisode:
         """Reset and arm the firmware, then run `steps` (default: the env's episode length) periods from
         `initial_state` [5] on `conditions` (default: the env's nominal plant, no latency or delay). The
         episode ends when the arm leaves its travel, as in the env, unless `stop_on_termination` is False.
         `voltage_override(step, state)` may replace the firmware's voltage (a disturbance that drives the
-        arm past its limit, for the safety path). `voltages` records what the firmware commanded."""
+        arm past its limit, for the safety path). `voltages` records what the firmware commanded. With
+        `excitation` the firmware is started by that EXCITE request instead of ARM: it drives the plant open loop
+        and returns to IDLE after the request's duration."""
         env = self.env
         steps = env.max_steps if steps is None else steps
         if conditions is None:
@@ -185,7 +190,11 @@ class HilSession:
         # The voltages on their way to the motor: the head is the one applied this period.
         queue = [0.0] * (conditions.action_delay + 1)
         self._expect(self.link.command(Command.RESET), "RESET")
-        self._expect(self.link.command(Command.ARM), "ARM")
+        if excitation is None:
+            self._expect(self.link.command(Command.ARM), "ARM")
+        else:
+            self.link.send(excitation)
+            self._expect(self.link.wait_for(Status, REPLY_TIMEOUT), f"EXCITE {excitation}")
         state = initial_state.to(env.state_dtype).clone()
         states, actions, voltages, observations, firmware_states = [state], [], [], [], []
         faults: list[FaultReport] = []

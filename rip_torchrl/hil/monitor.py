@@ -34,6 +34,8 @@ from rip_torchrl.hil.loop import HilSession
 from rip_torchrl.hil.protocol import (
     Command,
     CommandMessage,
+    Excitation,
+    Excite,
     Fault,
     FaultReport,
     Ready,
@@ -128,15 +130,19 @@ KEEPALIVE_PERIOD = 0.02  # s
 
 
 def stream_port(link: SerialLink, recorder: Recorder, duration: float, rate: int, arm: bool,
-                record: bool = False) -> None:  # fmt: skip
-    """Ask for telemetry every `rate`-th step (and with `record` a RECORD frame every step; optionally ARM),
-    then record for `duration` s (inf: until Ctrl-C) while sending a PING every KEEPALIVE_PERIOD; DISARM at
-    the end if it armed."""
+                record: bool = False, excitation: Excite | None = None) -> None:  # fmt: skip
+    """Ask for telemetry every `rate`-th step (and with `record` a RECORD frame every step; optionally ARM, or
+    start `excitation` instead), then record for `duration` s (inf: until Ctrl-C) while sending a PING every
+    KEEPALIVE_PERIOD; DISARM at the end if it armed or excited."""
     recorder.ready = link.request_ready()
     recorder(link.command(Command.TELEMETRY, rate))
     if record:
         recorder(link.command(Command.RECORD, 1))
-    if arm:
+    if excitation is not None:
+        link.send(excitation)
+        recorder(link.wait_for(Status, 5.0))
+        arm = True  # DISARM at the end, whether or not the excitation has ended by then
+    elif arm:
         recorder(link.command(Command.ARM))
     give_up = time.monotonic() + duration
     next_ping = time.monotonic()
@@ -157,18 +163,31 @@ def stream_port(link: SerialLink, recorder: Recorder, duration: float, rate: int
             link.command(Command.RECORD, 0)
 
 
-def stream_qemu(recorder: Recorder, precision: str, steps: int, seed: int, overrides: Sequence[str]) -> float:
-    """Boot the QEMU build and run one HIL episode from a seeded reset, streaming its telemetry."""
+def stream_qemu(recorder: Recorder, precision: str, steps: int, seed: int, overrides: Sequence[str],
+                excitation: Excite | None = None) -> float:  # fmt: skip
+    """Boot the QEMU build and run one HIL episode from a seeded reset (or from hanging at rest with
+    `excitation`), streaming its telemetry."""
     cfg = firmware_config(overrides)
     env = make_base_env(cfg, seed=seed)
     with QemuFirmware(build_image("qemu", precision, config=overrides)) as firmware:
         session = HilSession(firmware.link, firmware.ready, env, seed=seed, record=True)
         session.telemetry_sink = recorder
         recorder.ready = firmware.ready
-        episode = session.run_episode(env.reset()["state"], steps=steps)
+        start = env.reset()["state"] if excitation is None else torch.tensor([0.0, math.pi, 0.0, 0.0, 0.0])
+        episode = session.run_episode(start, steps=steps, excitation=excitation)
         for message in [*episode.faults, *episode.records]:
             recorder(message)
     return env.period
+
+
+def excitation_request(args: argparse.Namespace) -> Excite | None:
+    """The EXCITE frame of the command line's excitation options (None without --excite)."""
+    if args.excite is None:
+        return None
+    steps = round(args.excite_seconds / args.period)
+    signal = Excitation.PRBS if args.excite == "prbs" else Excitation.CHIRP
+    return Excite(int(signal), args.amplitude, steps, args.hold_steps if args.excite == "prbs" else 0,
+                  args.excite_seed, args.start_hz, args.stop_hz)  # fmt: skip
 
 
 def save_recording(recorder: Recorder, path: Path) -> None:
@@ -205,6 +224,14 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument(
         "--record", type=Path, default=None, help="also save every control step to this .npz (rip-eval recording=)"
     )
+    excite = parser.add_argument_group("excitation (system identification): open-loop voltage instead of the policy")
+    excite.add_argument("--excite", choices=("prbs", "chirp"), default=None, help="start this signal instead of ARM")
+    excite.add_argument("--amplitude", type=float, default=3.0, help="V (the firmware clamps it to half the supply)")
+    excite.add_argument("--excite-seconds", type=float, default=10.0, help="how long the signal runs (s)")
+    excite.add_argument("--hold-steps", type=int, default=5, help="prbs: control steps per bit")
+    excite.add_argument("--excite-seed", type=int, default=1, help="prbs: picks the sequence")
+    excite.add_argument("--start-hz", type=float, default=0.5, help="chirp: start frequency (Hz)")
+    excite.add_argument("--stop-hz", type=float, default=10.0, help="chirp: end frequency (Hz)")
     parser.add_argument("overrides", nargs="*", help="--qemu: Hydra overrides (plant=...)")
     args = parser.parse_args(argv)
     if not 1 <= args.rate <= 255:
@@ -212,14 +239,16 @@ def main(argv: Sequence[str] | None = None) -> None:
     if bool(args.url) == args.qemu:
         parser.error("give a serial port/URL or --qemu (one of them)")
     torch.set_num_threads(1)
+    excitation = excitation_request(args)
     recorder = Recorder(sys.stdout, args.plot, args.plot_every, args.period)
     stop_on_sigterm()
     try:
         if args.qemu:
-            recorder.period = stream_qemu(recorder, args.precision, args.steps, args.seed, args.overrides)
+            recorder.period = stream_qemu(recorder, args.precision, args.steps, args.seed, args.overrides, excitation)
         else:
             with SerialLink.open(args.url, args.baudrate) as link:
-                stream_port(link, recorder, args.duration, args.rate, args.arm, record=args.record is not None)
+                stream_port(link, recorder, args.duration, args.rate, args.arm, record=args.record is not None,
+                            excitation=excitation)  # fmt: skip
     except (KeyboardInterrupt, TerminatedError):
         pass  # what was recorded is still written below
     except (BuildError, LinkError, HydraException, FileNotFoundError) as error:

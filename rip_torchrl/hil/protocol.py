@@ -106,6 +106,7 @@ State = _enumeration(ENUMERATION_BY_NAME["State"])
 Fault = _enumeration(ENUMERATION_BY_NAME["Fault"])
 Command = _enumeration(ENUMERATION_BY_NAME["Command"])
 Mode = _enumeration(ENUMERATION_BY_NAME["Mode"])
+Excitation = _enumeration(ENUMERATION_BY_NAME["Excitation"])
 Board = _enumeration(ENUMERATION_BY_NAME["Board"])
 
 
@@ -151,6 +152,7 @@ Telemetry = message_class("Telemetry", MESSAGE_BY_NAME["TELEMETRY"])
 Status = message_class("Status", MESSAGE_BY_NAME["STATUS"])
 FaultReport = message_class("FaultReport", MESSAGE_BY_NAME["FAULT"])
 Record = message_class("Record", MESSAGE_BY_NAME["RECORD"])
+Excite = message_class("Excite", MESSAGE_BY_NAME["EXCITE"])
 _CommandFields = message_class("CommandMessage", MESSAGE_BY_NAME["COMMAND"])
 
 
@@ -163,7 +165,7 @@ class CommandMessage(_CommandFields):
 
 Message = MessageBase
 MESSAGE_CLASSES: dict[int, type[MessageBase]] = {
-    cls.TYPE: cls for cls in (Ready, Sensor, Action, Telemetry, CommandMessage, Status, FaultReport, Record)
+    cls.TYPE: cls for cls in (Ready, Sensor, Action, Telemetry, CommandMessage, Status, FaultReport, Record, Excite)
 }
 BODY_SIZES: dict[int, int] = {type_: cls.SPEC.body_size for type_, cls in MESSAGE_CLASSES.items()}
 

@@ -12,7 +12,9 @@ from dataclasses import dataclass
 
 from rip_torchrl.interface.observation import OBSERVATION_DIM
 
-PROTOCOL_VERSION = 3  # 3: RECORD; 2: COMMAND READY, fault RESTART. Any change to this table changes it (PROTOCOL.md)
+PROTOCOL_VERSION = (
+    3  # 3: RECORD, EXCITE; 2: COMMAND READY, fault RESTART. Any change to this table changes it (PROTOCOL.md)
+)
 MAX_BODY = 56  # bytes; the largest body below must fit
 FRAME_OVERHEAD = 4  # version, type, crc16
 
@@ -151,6 +153,16 @@ MESSAGES: tuple[MessageSpec, ...] = (
         Field("state", "u8", "a State, after the step"),
         Field("faults", "u8", "the latched Fault bits, after the step"),
     )),
+    MessageSpec("EXCITE", 0x09, "host", "from IDLE: drive the motor open loop with an excitation signal for system "
+                "identification (the arm-limit and watchdog faults stay armed; answered by STATUS)", (
+        Field("signal", "u8", "an Excitation"),
+        Field("amplitude", "f32", "V; the firmware clamps it to RIP_EXCITATION_MAX_FRACTION of max_voltage"),
+        Field("duration_steps", "u32", "control steps to run, 1..RIP_EXCITATION_MAX_STEPS; then IDLE"),
+        Field("hold_steps", "u16", "PRBS: steps each bit is held (>= 1)"),
+        Field("seed", "u32", "PRBS: picks the sequence (the shift register starts at seed * 0x9E3779B1)"),
+        Field("start_hz", "f32", "CHIRP: frequency at the start (Hz, > 0)"),
+        Field("stop_hz", "f32", "CHIRP: frequency at the end (Hz, <= half the control rate)"),
+    )),
 )  # fmt: skip
 
 ENUMERATIONS: tuple[Enumeration, ...] = (
@@ -181,6 +193,10 @@ ENUMERATIONS: tuple[Enumeration, ...] = (
         ("LOCAL", 0, "board encoders, no link supervision"),
         ("SUPERVISED", 1, "board encoders, FAULT when the host is silent for the link timeout"),
         ("HIL", 2, "encoder counts arrive in SENSOR frames; the host is the plant"),
+    )),
+    Enumeration("Excitation", "the signal of an EXCITE frame", (
+        ("PRBS", 1, "pseudo-random binary sequence of +-amplitude (31-bit LFSR), a new bit every hold_steps"),
+        ("CHIRP", 2, "amplitude * sin of a linear sweep from start_hz to stop_hz over the duration"),
     )),
     Enumeration("Board", "which board layer the image was built with", (
         ("HOST", 0, "the host build (tests)"),

@@ -15,7 +15,7 @@ from rip_torchrl.hil.build import default_policy_dir
 from rip_torchrl.hil.constants import FirmwareConstants, firmware_config
 from rip_torchrl.hil.link import LinkError
 from rip_torchrl.hil.loop import HilError, HilSession, check_firmware, seeded_conditions, trajectories
-from rip_torchrl.hil.protocol import Board, Command, Fault, FaultReport, State
+from rip_torchrl.hil.protocol import Board, Command, Excitation, Excite, Fault, FaultReport, State
 from rip_torchrl.task.reset import ResetDistribution
 
 STEPS = 150
@@ -158,3 +158,22 @@ def test_per_episode_conditions_fly_through_the_firmware_as_in_the_env(firmware,
         gap = (episode.states[1:] - expected).abs().max().item()
         assert gap < 1e-3, f"{preset} episode {row}: HIL and env states differ by {gap}"
     assert firmware.link.counters.dropped == 0
+
+
+def test_an_excitation_drives_the_plant_open_loop_for_its_duration_then_idles(firmware, plant_env):
+    """EXCITE instead of ARM: a PRBS of +-2 V for 100 steps, recorded at every step, then IDLE at 0 V; a
+    request far above the firmware's clamp runs at half the supply."""
+    session = HilSession(firmware.link, firmware.ready, plant_env, seed=0, record=True)
+    hanging = torch.tensor([0.0, np.pi, 0.0, 0.0, 0.0])
+    request = Excite(int(Excitation.PRBS), 2.0, 100, 2, 1, 0.0, 0.0)
+    episode = session.run_episode(hanging, steps=120, excitation=request)
+    voltages = [record.voltage for record in episode.records]
+    states = [record.state for record in episode.records]
+    assert len(episode.records) == 120 and not episode.faults
+    assert set(voltages[:100]) == {-2.0, 2.0} and states[:100] == [State.RUN] * 100
+    assert voltages[100:] == [0.0] * 20 and states[101:] == [State.IDLE] * 19
+    assert all(voltages[step] == voltages[step + 1] for step in range(0, 100, 2))  # each bit held 2 steps
+    assert episode.states[-1, 0].abs() > 0.01, "the arm did not move"
+    clamped = session.run_episode(hanging, steps=3, excitation=Excite(int(Excitation.PRBS), 500.0, 3, 1, 1, 0.0, 0.0))
+    assert {abs(record.voltage) for record in clamped.records} == {0.5 * plant_env.plant.motor.max_voltage}
+    session.link.command(Command.RECORD, 0)
