@@ -73,9 +73,12 @@ def test_failures_score_far_below_the_stopping_return(preset, policy):
 @pytest.mark.parametrize("preset", ["balance", "default", "seed_scale"])
 def test_a_paper_level_swing_up_scores_above_the_stopping_return(preset):
     # The classical baseline swings up in ~2.1 s on seed_rip, the paper's TD3 in 2.24 s.
+    controllers = []  # built once: its LQR design is a Riccati iteration
+
     def act(td, env):
-        controller = EnergySwingUpLQR(env.plant, env.period, env.simulator)
-        return td.set("action", controller(td["state"]))
+        if not controllers:
+            controllers.append(EnergySwingUpLQR(env.plant, env.period, env.simulator))
+        return td.set("action", controllers[0](td["state"]))
 
     returns, success = _returns(preset, act, batch=32, seed=1, dtype="float64")
     print(f"reward={preset}, baseline: success {success.float().mean():.2f}, median return {returns.median():.0f}")
