@@ -20,7 +20,6 @@ from tensordict import TensorDictBase
 
 from rip_torchrl.config import compose_config
 from rip_torchrl.envs.factory import make_env
-from rip_torchrl.evaluation.metrics import valid_from_done
 from rip_torchrl.evaluation.policies import load_policy
 from rip_torchrl.evaluation.rollout import Trajectories, run_episodes
 from rip_torchrl.plant.dynamics import PHYSICAL_KEYS, Coefficients
@@ -42,23 +41,17 @@ class FixedResets:
         return hanging
 
 
-def rollout_with_residual(env, policy, residual: torch.Tensor, knot_steps: int) -> Trajectories:
-    """One episode per row of `env`, acting clip(policy + residual[row, step // knot_steps])."""
+class ResidualPolicy:
+    """rip-eval's policy interface around `policy`: clip(policy + residual[row, step // knot_steps])."""
 
-    def act(tensordict: TensorDictBase) -> TensorDictBase:
-        step = tensordict["step_count"].squeeze(-1).clamp(max=residual.shape[1] * knot_steps - 1)
-        delta = residual.gather(1, (step // knot_steps).unsqueeze(-1))
-        tensordict["action"] = (policy(tensordict) + delta).clamp(-1.0, 1.0).to(env.action_spec.dtype)
-        return tensordict
+    def __init__(self, policy, residual: torch.Tensor, knot_steps: int) -> None:
+        self.policy, self.residual, self.knot_steps = policy, residual, knot_steps
+        self.name = f"{policy.name} + residual"
 
-    base = env.base_env
-    with torch.no_grad():
-        rollout = env.rollout(base.max_steps, act, break_when_any_done=False)
-    states = torch.cat((rollout["state"][:, :1], rollout["next", "state"]), dim=1)
-    valid = valid_from_done(rollout["next", "done"].squeeze(-1))
-    terminated = (rollout["next", "terminated"].squeeze(-1) & valid[:, :-1]).any(-1)
-    return Trajectories(base.period, states, rollout["observation"], rollout["action"].squeeze(-1),
-                        rollout["next", "voltage"].squeeze(-1), valid, terminated)  # fmt: skip
+    def __call__(self, tensordict: TensorDictBase) -> torch.Tensor:
+        step = tensordict["step_count"].squeeze(-1).clamp(max=self.residual.shape[1] * self.knot_steps - 1)
+        delta = self.residual.gather(1, (step // self.knot_steps).unsqueeze(-1))
+        return (self.policy(tensordict) + delta).clamp(-1.0, 1.0)
 
 
 def score(trajectories: Trajectories) -> torch.Tensor:
@@ -121,7 +114,7 @@ def main() -> None:
         noise = torch.randn(e, p, knots)
         noise[:, 0] = 0.0
         residual = mean.unsqueeze(1) + std.unsqueeze(1) * noise
-        trajectories = rollout_with_residual(search, policy, residual.reshape(e * p, knots), args.knot_steps)
+        trajectories = run_episodes(search, ResidualPolicy(policy, residual.reshape(e * p, knots), args.knot_steps), 0)
         scores = score(trajectories).reshape(e, p)
         rescued |= trajectories.metrics()["success"].reshape(e, p).any(1)
         top = scores.topk(elite, dim=1).indices
