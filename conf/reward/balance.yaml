@@ -12,3 +12,4 @@ baseline: 1.0              # P_k of eq. 19
 baseline_arm_angle: 1.0471976   # theta_max: the seed's arm travel pi/3 (rad)
 baseline_arm_velocity: 30.0     # dtheta_max (rad/s)
 termination: -150.0        # added once on the step that leaves the arm's travel
+energy_shaping: 0.0        # c of the pendulum-energy potential (rip_torchrl/task/reward.py); 0 = eq. 20 alone

@@ -53,7 +53,7 @@ import torch
 from torch import Tensor
 
 from rip_torchrl.control.lqr import discrete_lqr, discretize_zoh
-from rip_torchrl.plant.dynamics import coefficients, linearize_upright
+from rip_torchrl.plant.dynamics import coefficients, linearize_upright, pendulum_energy
 from rip_torchrl.plant.params import PlantParams
 from rip_torchrl.plant.simulator import Simulator
 from rip_torchrl.task.reward import wrap_angle
@@ -153,6 +153,7 @@ class EnergySwingUpLQR:
         r = torch.tensor([[self.gains.lqr_voltage_weight]], dtype=torch.float64)
         self.lqr_gain = discrete_lqr(ad, bd, q, r)[0]
         k = coefficients(plant, dtype=torch.float64)
+        self._coefficients = k
         self._arm_inertia = float(k.arm_side_inertia)
         self._pendulum_inertia = float(k.pendulum_pivot_inertia)
         self._coupling = float(k.coupling)
@@ -184,8 +185,7 @@ class EnergySwingUpLQR:
         """Voltage (V) of the pumping + arm-placement law."""
         g = self.gains
         sin, cos = torch.sin(phi), torch.cos(phi)
-        energy = 0.5 * self._pendulum_inertia * dphi * dphi + self._gravity_torque * (cos - 1.0)
-        deficit = (g.energy_target - energy / (2.0 * self._gravity_torque)) * g.energy_gain
+        deficit = (g.energy_target - 0.5 * pendulum_energy(phi, dphi, self._coefficients)) * g.energy_gain
         s = cos * dphi
         # ds/dt of the free pendulum (arm at rest, no damping): enough to see a push coming.
         s_rate = -sin * dphi * dphi + cos * sin * self._gravity_torque / self._pendulum_inertia

@@ -287,7 +287,7 @@ class RotaryPendulumEnv(EnvBase):
         held_voltage = None if held_action is None else (held_action * k.max_voltage.unsqueeze(-1)).squeeze(-1)
         next_state = self.simulator.step(state, voltage.squeeze(-1), k, held_voltage, held_substeps)
         terminated = next_state[..., 0:1].abs() > self.plant.arm.limit
-        reward = self.reward_function(next_state, action, previous_action, terminated)
+        reward = self.reward_function(next_state, action, previous_action, terminated, state, k)
         return next_state, voltage, terminated, reward
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:

@@ -174,6 +174,13 @@ def mechanical_energy(state: Tensor, k: Coefficients) -> Tensor:
     return kinetic + k.gravity_torque * torch.cos(phi)
 
 
+def pendulum_energy(pendulum_angle: Tensor, pendulum_velocity: Tensor, k: Coefficients) -> Tensor:
+    """The pendulum's own energy in the arm's frame, 1/2 Jp dphi^2 + m g l (cos phi - 1), over m g l:
+    0 upright at rest, -2 hanging at rest (1). What an energy swing-up pumps (Astrom-Furuta)."""
+    kinetic = 0.5 * k.pendulum_pivot_inertia * pendulum_velocity * pendulum_velocity
+    return kinetic / k.gravity_torque + torch.cos(pendulum_angle) - 1.0
+
+
 def magnetic_energy(state: Tensor, k: Coefficients) -> Tensor:
     """1/2 L i^2 (J), the energy stored in the armature inductance."""
     current = state[..., 4]

@@ -7,6 +7,13 @@ with phi wrapped to [-pi, pi) (0 upright), u the normalized action, and the
 baseline P_k = `baseline` while |theta| <= theta_max and |dtheta| <= dtheta_max,
 else 0 (eq. 19). In TorchRL terms the reward of a step uses the state it
 reaches, the action it applied and the action of the step before.
+
+An option beyond the paper, `energy_shaping` = c, adds c (Phi(s') - Phi(s)) with the
+potential Phi = -|E| of the pendulum's normalized energy E (`plant.dynamics.pendulum_energy`,
+0 at the upright energy, -2 hanging): potential-based shaping, whose sum over an episode
+telescopes to c (Phi(s_T) - Phi(s_0)), so it rewards each swing's energy gain at once
+instead of only when the pendulum finally rises, and leaves what a whole episode earns
+nearly unchanged.
 """
 
 from __future__ import annotations
@@ -16,6 +23,8 @@ from dataclasses import dataclass
 
 import torch
 from torch import Tensor, nn
+
+from rip_torchrl.plant.dynamics import Coefficients, pendulum_energy
 
 
 def wrap_angle(angle: Tensor) -> Tensor:
@@ -37,14 +46,16 @@ class RewardWeights:
     baseline_arm_angle: float = 5 * math.pi / 8  # theta_max (rad)
     baseline_arm_velocity: float = 30.0  # dtheta_max (rad/s)
     termination: float = 0.0  # added on the step that leaves the arm's hardware travel
+    energy_shaping: float = 0.0  # c of the energy potential (module docstring); 0 = eq. 20 alone
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
             if not math.isfinite(value):
                 raise ValueError(f"reward.{name} = {value}: must be finite")
-        for name in ("arm_angle", "pendulum_angle", "arm_velocity", "pendulum_velocity", "action", "action_change"):
+        costs = ("arm_angle", "pendulum_angle", "arm_velocity", "pendulum_velocity", "action", "action_change")
+        for name in (*costs, "energy_shaping"):
             if getattr(self, name) < 0:
-                raise ValueError(f"reward.{name} = {getattr(self, name)}: a cost weight must be >= 0")
+                raise ValueError(f"reward.{name} = {getattr(self, name)}: a weight must be >= 0")
 
 
 class SwingUpReward(nn.Module):
@@ -60,8 +71,13 @@ class SwingUpReward(nn.Module):
         action: Tensor,
         previous_action: Tensor,
         terminated: Tensor,
+        previous_state: Tensor | None = None,
+        k: Coefficients | None = None,
     ) -> Tensor:
-        """Reward for reaching `state` [..., 5] with `action` after `previous_action` ([..., 1])."""
+        """Reward for reaching `state` [..., 5] with `action` after `previous_action` ([..., 1]).
+
+        The energy shaping (when its weight is not 0) needs the state the step left,
+        `previous_state` [..., 5], and the plant's coefficients `k` (batch-shaped)."""
         w = self.weights
         theta, phi, dtheta, dphi = state[..., 0:1], state[..., 1:2], state[..., 2:3], state[..., 3:4]
         phi = wrap_angle(phi)
@@ -74,4 +90,15 @@ class SwingUpReward(nn.Module):
             + w.action_change * (action - previous_action) ** 2
         )
         inside = (theta.abs() <= w.baseline_arm_angle) & (dtheta.abs() <= w.baseline_arm_velocity)
-        return w.baseline * inside.to(cost.dtype) - cost + w.termination * terminated.to(cost.dtype)
+        reward = w.baseline * inside.to(cost.dtype) - cost + w.termination * terminated.to(cost.dtype)
+        if w.energy_shaping:
+            if previous_state is None or k is None:
+                raise ValueError("reward.energy_shaping needs the previous state and the plant's coefficients")
+            reward = reward + w.energy_shaping * (self.potential(state, k) - self.potential(previous_state, k))
+        return reward
+
+    @staticmethod
+    def potential(state: Tensor, k: Coefficients) -> Tensor:
+        """Phi = -|E| [..., 1] of states [..., 5]: 0 at the upright energy, -2 hanging at rest."""
+        k_column = Coefficients(*(value.unsqueeze(-1) for value in k))
+        return -pendulum_energy(state[..., 1:2], state[..., 3:4], k_column).abs()

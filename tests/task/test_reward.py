@@ -68,3 +68,38 @@ def test_default_reset_is_the_seeds_local_reset_fcn():
     assert phi.min() >= 3 * math.pi / 4 and phi.max() <= 5 * math.pi / 4
     assert theta.mean().abs() < 0.02 and (phi.mean() - math.pi).abs() < 0.02
     assert (states[:, 2:] == 0).all()
+
+
+def _shaping_reward(previous_state, state, weight):
+    from rip_torchrl.plant.dynamics import coefficients
+    from rip_torchrl.plant.params import load_plant
+
+    k = coefficients(load_plant("seed_rip"), dtype=torch.float64)
+    k = type(k)(*(value.expand(len(state)) for value in k))
+    zeros = torch.zeros(len(state), 1, dtype=torch.float64)
+    weights = RewardWeights(0, 0, 0, 0, 0, 0, baseline=0.0, energy_shaping=weight)
+    return SwingUpReward(weights)(state, zeros, zeros, zeros.bool(), previous_state, k)
+
+
+def test_energy_shaping_pays_the_energy_gained_toward_upright():
+    hanging = torch.tensor([[0.0, math.pi, 0.0, 0.0, 0.0]], dtype=torch.float64)
+    horizontal = torch.tensor([[0.0, math.pi / 2, 0.0, 0.0, 0.0]], dtype=torch.float64)
+    upright = torch.tensor([[0.0, 0.0, 0.0, 0.0, 0.0]], dtype=torch.float64)
+    # |E| falls from 2 (hanging) to 1 (horizontal at rest) to 0 (upright at rest).
+    assert _shaping_reward(hanging, horizontal, 3.0).item() == pytest.approx(3.0)
+    assert _shaping_reward(horizontal, upright, 3.0).item() == pytest.approx(3.0)
+    assert _shaping_reward(upright, hanging, 3.0).item() == pytest.approx(-6.0)
+
+
+def test_energy_shaping_telescopes_over_a_trajectory():
+    generator = torch.Generator().manual_seed(0)
+    states = torch.randn(50, 5, generator=generator, dtype=torch.float64) * 3.0
+    steps = _shaping_reward(states[:-1], states[1:], 2.0)
+    whole = _shaping_reward(states[:1], states[-1:], 2.0)
+    assert steps.sum().item() == pytest.approx(whole.item())
+
+
+def test_energy_shaping_off_needs_no_previous_state():
+    assert _reward(0.0, 0.0, 0.0, 0.0, 0.0, 0.0) == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="energy_shaping needs the previous state"):
+        _reward(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, RewardWeights(0, 0, 0, 0, 0, 0, energy_shaping=1.0))
