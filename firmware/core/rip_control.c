@@ -153,7 +153,7 @@ void rip_controller_step(rip_controller *controller, int32_t arm_count, int32_t 
     }
     if (controller->state == RIP_STATE_RUN && controller->excitation.signal != 0) {
         if (rip_excitation_running(&controller->excitation)) {
-            out->action = rip_excitation_next(&controller->excitation);
+            out->action = rip_excitation_next(&controller->excitation, angle[0], controller->filter.velocity[0]);
         } else { /* the excitation has ended: back to IDLE, motor off */
             rip_excitation_stop(&controller->excitation);
             controller->state = RIP_STATE_IDLE;

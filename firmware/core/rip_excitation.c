@@ -8,7 +8,9 @@ bool rip_excitation_start(rip_exciter *excitation, const rip_excite_message *req
 {
     float nyquist_hz = 0.5f / RIP_PERIOD_S;
     bool valid = isfinite(request->amplitude) && request->amplitude >= 0.0f && request->duration_steps >= 1u &&
-                 request->duration_steps <= RIP_EXCITATION_MAX_STEPS;
+                 request->duration_steps <= RIP_EXCITATION_MAX_STEPS && isfinite(request->centring_v_per_rad) &&
+                 request->centring_v_per_rad >= 0.0f && isfinite(request->centring_v_s_per_rad) &&
+                 request->centring_v_s_per_rad >= 0.0f;
     if (request->signal == RIP_EXCITATION_PRBS) {
         valid = valid && request->hold_steps >= 1u;
     } else if (request->signal == RIP_EXCITATION_CHIRP) {
@@ -34,6 +36,8 @@ bool rip_excitation_start(rip_exciter *excitation, const rip_excite_message *req
     excitation->start_hz = request->start_hz;
     excitation->stop_hz = request->stop_hz;
     excitation->phase = 0.0f;
+    excitation->centring_per_rad = request->centring_v_per_rad / RIP_MAX_VOLTAGE_V;
+    excitation->centring_s_per_rad = request->centring_v_s_per_rad / RIP_MAX_VOLTAGE_V;
     return true;
 }
 
@@ -45,7 +49,7 @@ static float next_prbs_level(rip_exciter *excitation)
     return bit ? 1.0f : -1.0f;
 }
 
-float rip_excitation_next(rip_exciter *excitation)
+float rip_excitation_next(rip_exciter *excitation, float arm_angle, float arm_velocity)
 {
     if (!rip_excitation_running(excitation)) {
         return 0.0f;
@@ -69,6 +73,12 @@ float rip_excitation_next(rip_exciter *excitation)
     }
     excitation->elapsed++;
     excitation->remaining--;
+    action -= excitation->centring_per_rad * arm_angle + excitation->centring_s_per_rad * arm_velocity;
+    if (action > RIP_EXCITATION_MAX_FRACTION) {
+        action = RIP_EXCITATION_MAX_FRACTION;
+    } else if (action < -RIP_EXCITATION_MAX_FRACTION) {
+        action = -RIP_EXCITATION_MAX_FRACTION;
+    }
     return action;
 }
 

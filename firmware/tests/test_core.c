@@ -322,6 +322,33 @@ static void test_excitation_chirp_stays_within_its_amplitude_and_bad_requests_ar
     CHECK(!rip_controller_excite(&controller, &good)); /* only from IDLE: never over a running policy */
 }
 
+static void test_excitation_centring_pulls_the_arm_back_within_the_clamp(void)
+{
+    rip_controller controller;
+    rip_controller_init(&controller);
+    rip_excite_message request = prbs_request(0.0f, 100u, 1u);
+    request.centring_v_per_rad = 10.0f;
+    request.centring_v_s_per_rad = 0.5f;
+    CHECK(rip_controller_excite(&controller, &request));
+    rip_step_output out;
+    for (int step = 0; step < 20; ++step) { /* the arm held at +0.2 rad: the velocity estimate settles at 0 */
+        rip_controller_step(&controller, count_of(0.2f), (int32_t)RIP_COUNTS_PER_REVOLUTION / 2, &out);
+    }
+    float measured = rip_angle_from_count(count_of(0.2f));
+    CHECK_NEAR(out.voltage, -10.0f * measured, 1e-3);
+    rip_controller_command(&controller, RIP_COMMAND_RESET);
+    request.centring_v_per_rad = 1000.0f; /* far above the clamp */
+    CHECK(rip_controller_excite(&controller, &request));
+    rip_controller_step(&controller, count_of(0.2f), (int32_t)RIP_COUNTS_PER_REVOLUTION / 2, &out);
+    CHECK(out.action == -RIP_EXCITATION_MAX_FRACTION);
+    rip_controller_command(&controller, RIP_COMMAND_RESET);
+    request.centring_v_per_rad = -1.0f; /* a gain that pushes the arm out is refused */
+    CHECK(!rip_controller_excite(&controller, &request));
+    request.centring_v_per_rad = 1.0f;
+    request.centring_v_s_per_rad = NAN;
+    CHECK(!rip_controller_excite(&controller, &request));
+}
+
 static void test_excitation_keeps_the_arm_limit_fault(void)
 {
     rip_controller controller;
@@ -670,6 +697,7 @@ int main(void)
     RUN(test_app_records_every_step_with_the_counts_it_used);
     RUN(test_excitation_prbs_holds_plus_minus_the_clamped_amplitude_then_goes_idle);
     RUN(test_excitation_chirp_stays_within_its_amplitude_and_bad_requests_are_refused);
+    RUN(test_excitation_centring_pulls_the_arm_back_within_the_clamp);
     RUN(test_excitation_keeps_the_arm_limit_fault);
     RUN(test_app_excite_frame_is_answered_and_starts_at_step_0);
     printf("core unit tests: %d checks, %d failures\n", unit_checks, unit_failures);

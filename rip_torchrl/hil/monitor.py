@@ -187,7 +187,7 @@ def excitation_request(args: argparse.Namespace) -> Excite | None:
     steps = round(args.excite_seconds / args.period)
     signal = Excitation.PRBS if args.excite == "prbs" else Excitation.CHIRP
     return Excite(int(signal), args.amplitude, steps, args.hold_steps if args.excite == "prbs" else 0,
-                  args.excite_seed, args.start_hz, args.stop_hz)  # fmt: skip
+                  args.excite_seed, args.start_hz, args.stop_hz, args.centring, args.centring_damping)  # fmt: skip
 
 
 def save_recording(recorder: Recorder, path: Path) -> None:
@@ -232,6 +232,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     excite.add_argument("--excite-seed", type=int, default=1, help="prbs: picks the sequence")
     excite.add_argument("--start-hz", type=float, default=0.5, help="chirp: start frequency (Hz)")
     excite.add_argument("--stop-hz", type=float, default=10.0, help="chirp: end frequency (Hz)")
+    excite.add_argument("--centring", type=float, default=10.0,
+                        help="V per rad of arm angle subtracted to keep the arm in its travel (0: open loop)")
+    excite.add_argument("--centring-damping", type=float, default=0.5, help="V per rad/s of arm velocity subtracted")
     parser.add_argument("overrides", nargs="*", help="--qemu: Hydra overrides (plant=...)")
     args = parser.parse_args(argv)
     if not 1 <= args.rate <= 255:

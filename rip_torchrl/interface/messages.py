@@ -13,7 +13,8 @@ from dataclasses import dataclass
 from rip_torchrl.interface.observation import OBSERVATION_DIM
 
 PROTOCOL_VERSION = (
-    3  # 3: RECORD, EXCITE; 2: COMMAND READY, fault RESTART. Any change to this table changes it (PROTOCOL.md)
+    4  # 4: EXCITE's arm centring; 3: RECORD, EXCITE; 2: COMMAND READY, fault RESTART. Any change to this table
+    # changes it (PROTOCOL.md)
 )
 MAX_BODY = 56  # bytes; the largest body below must fit
 FRAME_OVERHEAD = 4  # version, type, crc16
@@ -162,6 +163,9 @@ MESSAGES: tuple[MessageSpec, ...] = (
         Field("seed", "u32", "PRBS: picks the sequence (the shift register starts at seed * 0x9E3779B1)"),
         Field("start_hz", "f32", "CHIRP: frequency at the start (Hz, > 0)"),
         Field("stop_hz", "f32", "CHIRP: frequency at the end (Hz, <= half the control rate)"),
+        Field("centring_v_per_rad", "f32", "arm centring: V subtracted per rad of the arm's measured angle (>= 0)"),
+        Field("centring_v_s_per_rad", "f32", "arm centring: V subtracted per rad/s of the arm's filtered velocity "
+              "(>= 0)"),
     )),
 )  # fmt: skip
 

@@ -165,7 +165,7 @@ def test_an_excitation_drives_the_plant_open_loop_for_its_duration_then_idles(fi
     request far above the firmware's clamp runs at half the supply."""
     session = HilSession(firmware.link, firmware.ready, plant_env, seed=0, record=True)
     hanging = torch.tensor([0.0, np.pi, 0.0, 0.0, 0.0])
-    request = Excite(int(Excitation.PRBS), 2.0, 100, 2, 1, 0.0, 0.0)
+    request = Excite(int(Excitation.PRBS), 2.0, 100, 2, 1, 0.0, 0.0, 0.0, 0.0)
     episode = session.run_episode(hanging, steps=120, excitation=request)
     voltages = [record.voltage for record in episode.records]
     states = [record.state for record in episode.records]
@@ -174,6 +174,7 @@ def test_an_excitation_drives_the_plant_open_loop_for_its_duration_then_idles(fi
     assert voltages[100:] == [0.0] * 20 and states[101:] == [State.IDLE] * 19
     assert all(voltages[step] == voltages[step + 1] for step in range(0, 100, 2))  # each bit held 2 steps
     assert episode.states[-1, 0].abs() > 0.01, "the arm did not move"
-    clamped = session.run_episode(hanging, steps=3, excitation=Excite(int(Excitation.PRBS), 500.0, 3, 1, 1, 0.0, 0.0))
+    far_above_the_clamp = Excite(int(Excitation.PRBS), 500.0, 3, 1, 1, 0.0, 0.0, 0.0, 0.0)
+    clamped = session.run_episode(hanging, steps=3, excitation=far_above_the_clamp)
     assert {abs(record.voltage) for record in clamped.records} == {0.5 * plant_env.plant.motor.max_voltage}
     session.link.command(Command.RECORD, 0)
