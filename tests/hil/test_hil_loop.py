@@ -10,12 +10,23 @@ import torch
 from rip_torchrl.config import compose_config
 from rip_torchrl.envs.factory import make_base_env, make_env
 from rip_torchrl.evaluation.metrics import episode_metrics
+from rip_torchrl.evaluation.recording import Recording
 from rip_torchrl.export.runtime import CActor
 from rip_torchrl.hil.build import default_policy_dir
 from rip_torchrl.hil.constants import FirmwareConstants, firmware_config
 from rip_torchrl.hil.link import LinkError
-from rip_torchrl.hil.loop import HilError, HilSession, check_firmware, seeded_conditions, trajectories
+from rip_torchrl.hil.loop import (
+    EpisodeConditions,
+    HilError,
+    HilSession,
+    check_firmware,
+    seeded_conditions,
+    trajectories,
+)
 from rip_torchrl.hil.protocol import Board, Command, Excitation, Excite, Fault, FaultReport, State
+from rip_torchrl.plant.dynamics import coefficients
+from rip_torchrl.plant.params import load_plant
+from rip_torchrl.sysid.cli import compose_sysid_config, identify
 from rip_torchrl.task.reset import ResetDistribution
 
 STEPS = 150
@@ -178,3 +189,31 @@ def test_an_excitation_drives_the_plant_open_loop_for_its_duration_then_idles(fi
     clamped = session.run_episode(hanging, steps=3, excitation=far_above_the_clamp)
     assert {abs(record.voltage) for record in clamped.records} == {0.5 * plant_env.plant.motor.max_voltage}
     session.link.command(Command.RECORD, 0)
+
+
+def test_a_centred_excitation_keeps_the_arm_in_its_travel_and_its_recording_identifies_the_plant(
+    firmware, plant_env, tmp_path
+):
+    """10 s of PRBS at 3 V with the firmware's arm centring (10 V/rad, 0.5 V s/rad) on a plant the fit does not
+    know: the arm stays well inside its travel, no fault, and rip-sysid on the recording finds the plant's
+    unmeasured parameters within 3 % (open loop, the same PRBS leaves the travel within seconds)."""
+    prior = plant_env.plant
+    hidden = prior.replace(**{"arm.inertia": prior.arm.inertia * 0.85, "pendulum.inertia": prior.pendulum.inertia * 1.2,
+                              "pendulum.damping": prior.pendulum.damping * 0.7,
+                              "motor.torque_constant": prior.motor.torque_constant * 0.9,
+                              "motor.back_emf_constant": prior.motor.back_emf_constant * 0.9})  # fmt: skip
+    session = HilSession(firmware.link, firmware.ready, plant_env, seed=0, record=True)
+    request = Excite(int(Excitation.PRBS), 3.0, 2000, 5, 3, 0.0, 0.0, 10.0, 0.5)
+    hanging = torch.tensor([0.0, np.pi, 0.0, 0.0, 0.0])
+    conditions = EpisodeConditions(coefficients(hidden, dtype=plant_env.state_dtype))
+    episode = session.run_episode(hanging, steps=2000, excitation=request, conditions=conditions)
+    session.link.command(Command.RECORD, 0)
+    assert not episode.faults and len(episode.records) == 2000
+    assert float(episode.states[:, 0].abs().max()) < 0.7 * prior.arm.limit
+    path = tmp_path / "excitation.npz"
+    ready = firmware.ready
+    Recording.from_records([episode.records], ready.period_us * 1e-6, ready.counts_per_revolution, ready.board,
+                           ready.config_id, "test").save(path)  # fmt: skip
+    plant = load_plant(identify(compose_sysid_config([f"recordings=[{path}]"]), tmp_path / "sysid"))
+    for key in ("arm.inertia", "pendulum.inertia", "pendulum.damping", "motor.torque_constant"):
+        assert plant.value(key) == pytest.approx(hidden.value(key), rel=0.03), key

@@ -1,0 +1,126 @@
+"""`rip-sysid`: fit a plant file to recordings from a rig (or the QEMU firmware in the loop).
+
+    rip-sysid recordings=[excitation.npz]
+    rip-sysid recordings=[a.npz,b.npz] plant=qube_servo2 name=my_rig
+
+Writes `<run dir>/identified/` as one set: `<name>.yaml` (the INTERFACES.md plant schema), `report.md`,
+`report.json` and `prediction.png`. docs/sim2real.md walks through the whole loop.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import hydra
+import torch
+from hydra import compose, initialize_config_dir
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig
+
+from rip_torchrl.config import CONFIG_DIR, ConfigError, build_dataclass, to_mapping
+from rip_torchrl.evaluation.files import atomic_directory
+from rip_torchrl.evaluation.recording import RecordingError
+from rip_torchrl.plant.params import PlantConfigError, plant_from_mapping
+from rip_torchrl.sysid import data, report
+from rip_torchrl.sysid.fit import FitSettings, estimate_states, fit
+from rip_torchrl.sysid.model import PlantModel
+
+OUTPUT_DIR = "identified"
+
+
+@dataclass(frozen=True)
+class SysidConfig:
+    """The top-level keys of `conf/sysid.yaml` (the plant group is the prior)."""
+
+    recordings: tuple[str, ...]
+    name: str | None
+    free: tuple[str, ...]
+    fix_order: tuple[str, ...]
+    window_steps: int
+    holdout_fraction: float
+    prediction_steps: int
+    estimate_steps: int
+    prior_std: float
+    max_relative_std: float
+    max_iterations: int
+    jacobian: str
+    substeps: int
+    motor_model: str
+    threads: int
+
+    def __post_init__(self) -> None:
+        for key in ("window_steps", "prediction_steps", "estimate_steps", "substeps", "threads"):
+            if getattr(self, key) < 1:
+                raise ValueError(f"{key} = {getattr(self, key)}: must be >= 1")
+        if self.estimate_steps >= self.prediction_steps:
+            raise ValueError(f"estimate_steps = {self.estimate_steps}: must be below prediction_steps")
+
+    @classmethod
+    def from_config(cls, cfg: DictConfig) -> SysidConfig:
+        values = {key: value for key, value in to_mapping(cfg).items() if key != "plant"}
+        return build_dataclass(cls, values, "sysid")
+
+
+def compose_sysid_config(overrides: Sequence[str] = ()) -> DictConfig:
+    """`conf/sysid.yaml` with Hydra overrides, outside a Hydra app (the Python API of `rip-sysid`)."""
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        return compose(config_name="sysid", overrides=list(overrides))
+
+
+def identify(cfg: DictConfig, out: Path) -> Path:
+    """Fit, check on held-out data, and write the outputs into `out / identified`; returns the plant file."""
+    started = time.perf_counter()
+    settings = SysidConfig.from_config(cfg)
+    torch.set_num_threads(settings.threads)
+    prior = plant_from_mapping(to_mapping(cfg.plant), source=f"conf/plant/{cfg.plant.get('name', '?')}.yaml")
+    parts, first = data.load_segments(settings.recordings)
+    data.check_excitation(parts, prior.motor.max_voltage, first.resolution)
+    fit_parts, held_parts = data.split(parts, settings.holdout_fraction)
+    windows = data.windows(fit_parts, settings.window_steps)
+    model = PlantModel(prior, settings.free, first.period_s, settings.substeps, settings.motor_model)
+    fit_settings = FitSettings(settings.prior_std, settings.max_relative_std, settings.max_iterations,
+                               settings.fix_order, settings.jacobian)  # fmt: skip
+    result = fit(model, windows, first.resolution, first.period_s, fit_settings)
+    held = data.windows(held_parts, settings.prediction_steps)
+    prediction = None
+    if len(held):
+        head = data.Windows(held.angles[:, : settings.estimate_steps + 1].contiguous(),
+                            held.voltages[:, : settings.estimate_steps].contiguous())  # fmt: skip
+        start = estimate_states(model, result.log_scale, head, first.resolution, first.period_s)
+        with torch.no_grad():
+            predicted = model.predict(result.log_scale, start, held.voltages)
+        prediction = report.Prediction(held.angles[:, 1:], predicted)
+    name = settings.name or f"{prior.name}_identified"
+    plant = model.plant(result.log_scale, name)
+    inputs = {
+        "recordings": list(settings.recordings), "prior": prior.name, "period_s": first.period_s,
+        "counts_per_revolution": first.counts_per_revolution, "fit_steps": sum(part.steps for part in fit_parts),
+        "holdout_steps": sum(part.steps for part in held_parts), "windows": len(windows),
+        "window_steps": settings.window_steps, "prediction_steps": settings.prediction_steps,
+        "estimate_steps": settings.estimate_steps,
+    }  # fmt: skip
+    summary = report.payload(model, result, prediction, inputs, time.perf_counter() - started)
+    header = [f"Identified by rip-sysid from {', '.join(settings.recordings)} (prior: {prior.name}).",
+              f"Fitted: {', '.join(result.identified) or 'nothing'}; kept at the prior: "
+              f"{', '.join(result.kept_prior) or 'none'}. report.md holds the uncertainties."]  # fmt: skip
+    owned = {f"{name}.yaml", "report.json", "report.md", "prediction.png"}
+    with atomic_directory(out / OUTPUT_DIR, owned) as staging:
+        report.write(staging, plant, header, summary, prediction, first.period_s)
+    return out / OUTPUT_DIR / f"{name}.yaml"
+
+
+@hydra.main(config_path=str(CONFIG_DIR), config_name="sysid", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    try:
+        path = identify(cfg, Path(HydraConfig.get().runtime.output_dir))
+    except (data.SysidError, RecordingError, ConfigError, PlantConfigError) as error:
+        raise SystemExit(f"rip-sysid: error: {error}") from None
+    print(f"rip-sysid: wrote {path} and {path.parent / 'report.md'}")
+    print(path.with_name("report.md").read_text())
+
+
+if __name__ == "__main__":
+    main()
