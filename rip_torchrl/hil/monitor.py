@@ -237,6 +237,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     excite.add_argument("--centring-damping", type=float, default=0.5, help="V per rad/s of arm velocity subtracted")
     parser.add_argument("overrides", nargs="*", help="--qemu: Hydra overrides (plant=...)")
     args = parser.parse_args(argv)
+    if args.qemu and args.url is not None:  # with --qemu there is no port: argparse gave the first override to it
+        args.overrides, args.url = [args.url, *args.overrides], None
     if not 1 <= args.rate <= 255:
         parser.error(f"--rate {args.rate}: must be 1..255")
     if bool(args.url) == args.qemu:

@@ -18,6 +18,7 @@ import torch
 
 from rip_torchrl.evaluation.cli import compose_eval_config, evaluate
 from rip_torchrl.evaluation.metrics import aggregate, episode_metrics
+from rip_torchrl.evaluation.recording import Recording
 from rip_torchrl.hil import cli, flash, monitor
 from rip_torchrl.hil.build import image_path
 from rip_torchrl.hil.constants import FirmwareConstants
@@ -107,6 +108,18 @@ def test_monitor_streams_a_qemu_episode(qemu_image, tmp_path, capsys):
     assert table.shape == (40, len(monitor.COLUMNS))
     assert (table[:, 0] == np.arange(40)).all() and (table[:, 1] == 1).all()  # steps 0..39 in RUN
     assert (tmp_path / "t.png").stat().st_size > 10_000
+
+
+def test_monitor_records_a_qemu_excitation_on_an_overridden_plant(qemu_image, tmp_path, capsys):
+    """With --qemu the positional arguments are Hydra overrides (there is no port): the plant in the loop
+    takes them, and the excitation's RECORD frames are saved as a recording."""
+    path = tmp_path / "excitation.npz"
+    monitor.main(["--qemu", "--excite", "prbs", "--excite-seconds", "0.5", "--steps", "120", "--record", str(path),
+                  "plant.pendulum.damping=0.002"])  # fmt: skip
+    recording = Recording.load(path)
+    assert recording.length.tolist() == [120]
+    assert np.abs(recording.arrays["voltage"][0, :5]) == pytest.approx(3.0, abs=0.1)  # the PRBS, the arm near 0
+    assert (recording.arrays["voltage"][0, 100:] == 0).all()  # 0.5 s of signal, then IDLE
 
 
 def test_hil_fault_demo(qemu_image, capsys):
