@@ -232,8 +232,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     excite.add_argument("--excite-seed", type=int, default=1, help="prbs: picks the sequence")
     excite.add_argument("--start-hz", type=float, default=0.5, help="chirp: start frequency (Hz)")
     excite.add_argument("--stop-hz", type=float, default=10.0, help="chirp: end frequency (Hz)")
-    excite.add_argument("--centring", type=float, default=10.0,
-                        help="V per rad of arm angle subtracted to keep the arm in its travel (0: open loop)")
+    excite.add_argument(
+        "--centring",
+        type=float,
+        default=10.0,
+        help="V per rad of arm angle subtracted to keep the arm in its travel (0: open loop)",
+    )
     excite.add_argument("--centring-damping", type=float, default=0.5, help="V per rad/s of arm velocity subtracted")
     parser.add_argument("overrides", nargs="*", help="--qemu: Hydra overrides (plant=...)")
     args = parser.parse_args(argv)
