@@ -14,6 +14,8 @@ defaults:
 
 seed: 0
 resume: null               # a run directory to continue from its last checkpoint
+init_from: null            # a new run from a trained agent (fine-tuning): a run dir (its last.pt, else best.pt) or a .pt
+init_from_replay_buffer: false  # also start from that run's replay buffer (last.pt only; transitions of its plant)
 
 train:                     # Table II: max 1000 episodes, window 10, stop at a window mean return
   max_episodes: 1000
@@ -27,6 +29,7 @@ train:                     # Table II: max 1000 episodes, window 10, stop at a w
   checkpoint_every_frames: 10000
   threads: 1               # torch intra-op threads
   compile_update: true     # torch.compile the gradient step (~2.5x faster; ~30 s compile at start)
+  actor_hold_frames: 0     # only the critics learn this long (init_from=<an actor file>: its critics start fresh)
 
 hydra:
   # A resumed run writes no .hydra/: with hydra.run.dir set to the run it resumes, Hydra would overwrite

@@ -38,7 +38,7 @@ from tqdm import tqdm
 from rip_torchrl.config import CONFIG_DIR, ConfigError, build_dataclass
 from rip_torchrl.envs.factory import make_base_env, make_env
 from rip_torchrl.plant.params import PlantConfigError
-from rip_torchrl.rl import checkpoint
+from rip_torchrl.rl import checkpoint, fine_tune
 from rip_torchrl.rl.agents import (
     AlgoConfig,
     actor_parameters,
@@ -200,7 +200,7 @@ def run_directory(cfg: DictConfig) -> tuple[Path, DictConfig]:
 
 # conf/config.yaml's groups and keys: anything else (`+max_framez=...`) is a typo that would be ignored.
 ROOT_KEYS = ("plant", "reward", "env", "algo", "collector", "replay_buffer", "optim", "logger", "seed", "resume",
-             "train")  # fmt: skip
+             "init_from", "init_from_replay_buffer", "train")  # fmt: skip
 
 
 def check_config(cfg: DictConfig) -> None:
@@ -210,6 +210,8 @@ def check_config(cfg: DictConfig) -> None:
         raise ConfigError(f"unknown top-level key(s) {', '.join(unknown)} (known: {', '.join(ROOT_KEYS)})")
     Settings.from_config(cfg)
     make_base_env(cfg)
+    if cfg.get("init_from") and not cfg.get("resume"):
+        fine_tune.load_initial_agent(cfg.init_from)
 
 
 def remove_unused_run_directory(cfg: DictConfig) -> None:
@@ -242,6 +244,9 @@ def _train(cfg: DictConfig, run_dir: Path) -> str:
     env = make_training_env(cfg, settings.collector.num_envs, seed=cfg.seed)
     action_spec = env.action_spec_unbatched
     actor = make_actor(settings.algo, action_spec)
+    initial = fine_tune.load_initial_agent(cfg.init_from) if cfg.get("init_from") and not cfg.resume else None
+    if initial is not None and not initial.full:  # an actor alone: before the loss copies it into its targets
+        fine_tune.load_into(actor, initial.state["actor"], "actor", initial.path)
     critic = make_critic(settings.algo)
     loss, target_updater = make_loss(settings.algo, actor, critic, action_spec)
     actor_optimizer = torch.optim.Adam(actor_parameters(loss), lr=settings.optim.actor_lr)
@@ -251,6 +256,14 @@ def _train(cfg: DictConfig, run_dir: Path) -> str:
 
     last = run_dir / LAST_CHECKPOINT
     saved_average = None
+    if initial is not None:
+        saved_average = initial.state["actor"]
+        if initial.full:
+            fine_tune.load_into(loss, initial.state["loss"], "agent", initial.path)
+            actor_optimizer.load_state_dict(initial.state["actor_optimizer"])
+            critic_optimizer.load_state_dict(initial.state["critic_optimizer"])
+            if cfg.get("init_from_replay_buffer"):
+                buffer.load_state_dict(initial.state["replay_buffer"])
     if cfg.resume:
         state = checkpoint.load(last)
         loss.load_state_dict(state["loss"])
@@ -303,7 +316,8 @@ def _train(cfg: DictConfig, run_dir: Path) -> str:
         exploration_policy,
         frames_per_batch=settings.collector.frames_per_batch,
         total_frames=-1,
-        init_random_frames=max(0, settings.collector.init_random_frames - progress.frames),
+        # A run from a trained agent explores with it (and its noise) from the first frame.
+        init_random_frames=0 if initial else max(0, settings.collector.init_random_frames - progress.frames),
     )
     logger = make_logger(settings, run_dir)
     eval_env = make_env(cfg, batch_size=(settings.train.eval_episodes,))
@@ -348,7 +362,10 @@ def _train(cfg: DictConfig, run_dir: Path) -> str:
             batch_size = settings.replay_buffer.batch_size
             for sample in buffer.sample(updates * batch_size).reshape(updates, batch_size).unbind(0):
                 progress.updates += 1
-                update_actor = progress.updates % settings.algo.policy_delay == 0
+                update_actor = (
+                    progress.updates % settings.algo.policy_delay == 0
+                    and progress.frames >= settings.train.actor_hold_frames
+                )
                 losses.update(update(sample, update_actor))
                 if update_actor:
                     target_updater.step()
@@ -487,10 +504,8 @@ def _in_graph_step(optimizer: torch.optim.Optimizer) -> Callable[[], None]:
 def main(cfg: DictConfig) -> None:
     try:
         train(cfg)
-    except (ConfigError, PlantConfigError) as error:
+    except (ConfigError, PlantConfigError, RunDirectoryError, checkpoint.CheckpointError) as error:
         remove_unused_run_directory(cfg)
-        raise SystemExit(f"rip-train: error: {error}") from None
-    except (RunDirectoryError, checkpoint.CheckpointError) as error:
         raise SystemExit(f"rip-train: error: {error}") from None
 
 

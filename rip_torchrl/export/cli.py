@@ -379,7 +379,8 @@ def _write_export_set(
     if source.run_config is not None:
         run_dir = source.checkpoint_path.parent
         write_text(out / TRAIN_CONFIG_NAME, OmegaConf.to_yaml(source.run_config))
-        training = {"run_dir": display_path(run_dir), "scalars": training_summary(run_dir)}
+        training = {"run_dir": display_path(run_dir), "scalars": training_summary(run_dir),
+                    "init_from": source.run_config.get("init_from")}  # fmt: skip
     files = [FLOAT_ONNX_NAME, INT8_MODEL_NAME, QDQ_ONNX_NAME, *C_FILES]
     files += [TRAIN_CONFIG_NAME] if training else []
     manifest = {

@@ -76,6 +76,9 @@ class TrainConfig:
     checkpoint_every_frames: int
     threads: int
     compile_update: bool
+    # frames during which only the critics learn: after init_from=<an actor file>, fresh critics first learn
+    # the loaded actor's values, so that its first updates do not follow a random critic (older configs: 0)
+    actor_hold_frames: int = 0
 
 
 @dataclass(frozen=True)

@@ -249,3 +249,62 @@ def test_collector_compile_dynamics_compiles_the_training_envs_alone():
     assert not make_env(cfg, batch_size=(2,)).base_env.compile_dynamics, "the evaluation env keeps env.compile_dynamics"
     eager = compose_config(["collector.compile_dynamics=false"])
     assert not make_training_env(eager, num_envs=2, seed=0).base_env.compile_dynamics
+
+
+def _prefixed(state: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:
+    return {key[len(prefix) :]: value for key, value in state.items() if key.startswith(prefix)}
+
+
+def test_init_from_a_run_starts_a_new_run_from_every_piece_of_its_agent(tmp_path):
+    source, tuned, with_buffer = tmp_path / "source", tmp_path / "tuned", tmp_path / "with_buffer"
+    assert _run(source, "train.max_frames=384").returncode == 0
+    # No update in the new runs (their first update would come after 10k frames): what they save is what they loaded.
+    no_updates = ("train.max_frames=32", "collector.init_random_frames=10000", "plant=qube_servo2")
+    result = _run(tuned, f"init_from={source}", *no_updates)
+    assert result.returncode == 0, result.stderr[-3000:]
+    before, after = checkpoint.load(source / "last.pt"), checkpoint.load(tuned / "last.pt")
+    for key, value in before["loss"].items():  # actor, both critics, their targets
+        assert torch.equal(after["loss"][key], value), key
+    assert all(torch.equal(after["actor"][key], value) for key, value in before["actor"].items()), "averaged actor"
+    assert after["actor_optimizer"]["state"][0]["step"] == before["actor_optimizer"]["state"][0]["step"]
+    assert after["progress"]["frames"] == 32, "a new run: its own counters"
+    assert len(after["replay_buffer"]["_storage"]["_storage"]["observation"]) >= 32
+    assert OmegaConf.load(tuned / ".hydra" / "config.yaml").init_from == str(source)
+    assert _run(with_buffer, f"init_from={source}", "init_from_replay_buffer=true", *no_updates).returncode == 0
+    buffer = checkpoint.load(with_buffer / "last.pt")["replay_buffer"]
+    assert int(buffer["_storage"]["_len"]) == int(before["replay_buffer"]["_storage"]["_len"]) + 32
+
+
+def test_init_from_an_actor_file_loads_the_actor_and_fresh_critics(tmp_path):
+    source, tuned = tmp_path / "source", tmp_path / "tuned"
+    assert _run(source, "train.max_frames=384").returncode == 0
+    result = _run(tuned, f"init_from={source / 'best.pt'}", "train.max_frames=32", "collector.init_random_frames=10000")
+    assert result.returncode == 0, result.stderr[-3000:]
+    best = checkpoint.load(source / "best.pt")["actor"]
+    loaded = checkpoint.load(tuned / "last.pt")["loss"]
+    for key, value in best.items():
+        assert torch.equal(_prefixed(loaded, "actor_network_params.")[key], value), key
+        assert torch.equal(_prefixed(loaded, "target_actor_network_params.")[key], value), key
+    trained_critics = _prefixed(checkpoint.load(source / "last.pt")["loss"], "qvalue_network_params.")
+    fresh_critics = _prefixed(loaded, "qvalue_network_params.")
+    assert not all(torch.equal(fresh_critics[key], value) for key, value in trained_critics.items())
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        (["init_from={tmp}/nowhere"], "{tmp}/nowhere: no such checkpoint file"),
+        (["init_from={tmp}"], "init_from = {tmp}: a directory without last.pt or best.pt"),
+        (["init_from={tmp}/source", "algo.hidden_sizes=[32,32]"],
+         "init_from = {tmp}/source/last.pt: its agent does not fit this run's algo"),
+    ],
+)  # fmt: skip
+def test_init_from_a_missing_or_mismatched_agent_is_one_line(tmp_path_factory, overrides, message):
+    tmp = tmp_path_factory.getbasetemp() / "init_from_errors"
+    if not (tmp / "source" / "last.pt").is_file():
+        assert _run(tmp / "source", "train.max_frames=128").returncode == 0
+    result = _run(tmp / "run", *(override.format(tmp=tmp) for override in overrides))
+    assert result.returncode == 1
+    assert result.stderr.strip().splitlines()[-1].startswith("rip-train: error: " + message.format(tmp=tmp))
+    assert "Traceback" not in result.stderr
+    assert not (tmp / "run").exists()

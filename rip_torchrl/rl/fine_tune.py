@@ -1,0 +1,58 @@
+"""Starting a run from a trained agent (`rip-train init_from=<run dir | .pt>`): fine-tuning on another plant.
+
+A full training checkpoint (`last.pt`) brings the actor, the critics, their targets, both optimizers and
+the averaged actor (and, on request, the replay buffer); an actor file (`best.pt`, `actor.pt`) brings the
+actor alone, and the critics start fresh. The new run has its own directory, counters and schedule; its
+config records `init_from`, and `rip-export` copies that config into the export.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from torch import nn
+
+from rip_torchrl.rl import checkpoint
+from rip_torchrl.rl.checkpoint import CheckpointError
+
+FULL_CHECKPOINT = "last.pt"
+ACTOR_CHECKPOINT = "best.pt"
+
+
+@dataclass(frozen=True)
+class InitialAgent:
+    path: Path
+    state: dict[str, Any]
+
+    @property
+    def full(self) -> bool:
+        """A whole agent (critics, targets, optimizers), not an actor alone."""
+        return "loss" in self.state
+
+
+def load_initial_agent(init_from: str) -> InitialAgent:
+    """The agent in `init_from`: a run directory (its last.pt, else its best.pt) or a checkpoint file."""
+    path = Path(init_from)
+    if path.is_dir():
+        candidates = [path / FULL_CHECKPOINT, path / ACTOR_CHECKPOINT]
+        found = [candidate for candidate in candidates if candidate.is_file()]
+        if not found:
+            raise CheckpointError(f"init_from = {init_from}: a directory without {FULL_CHECKPOINT} or "
+                                  f"{ACTOR_CHECKPOINT} (not a rip-train run directory)")  # fmt: skip
+        path = found[0]
+    state = checkpoint.load(path)
+    if "loss" not in state and "actor" not in state:
+        raise CheckpointError(f"init_from = {path}: holds neither an agent ('loss') nor an actor ('actor')")
+    return InitialAgent(path, state)
+
+
+def load_into(module: nn.Module, state: dict[str, Any], what: str, path: Path) -> None:
+    """`module.load_state_dict(state)`, with a size mismatch reported as one line naming `what`."""
+    try:
+        module.load_state_dict(state)
+    except RuntimeError as error:
+        shapes = str(error).splitlines()[-1].strip() if str(error) else ""
+        raise CheckpointError(f"init_from = {path}: its {what} does not fit this run's algo (another "
+                              f"algo.hidden_sizes or algorithm?): {shapes}") from None  # fmt: skip
