@@ -3,8 +3,9 @@
     rip-sysid recordings=[excitation.npz]
     rip-sysid recordings=[a.npz,b.npz] plant=qube_servo2 name=my_rig
 
-Writes `<run dir>/identified/` as one set: `<name>.yaml` (the INTERFACES.md plant schema), `report.md`,
-`report.json` and `prediction.png`. docs/sim2real.md walks through the whole loop.
+Writes `<run dir>/identified/` as one set: `plant/<name>.yaml` (the INTERFACES.md plant schema), `report.md`,
+`report.json` and `prediction.png`. `identified/` is a Hydra config directory, so every tool takes the plant
+as `hydra.searchpath=[file://<run dir>/identified] plant=<name>`. docs/sim2real.md walks through the loop.
 """
 
 from __future__ import annotations
@@ -106,10 +107,10 @@ def identify(cfg: DictConfig, out: Path) -> Path:
     header = [f"Identified by rip-sysid from {', '.join(settings.recordings)} (prior: {prior.name}).",
               f"Fitted: {', '.join(result.identified) or 'nothing'}; kept at the prior: "
               f"{', '.join(result.kept_prior) or 'none'}. report.md holds the uncertainties."]  # fmt: skip
-    owned = {f"{name}.yaml", "report.json", "report.md", "prediction.png"}
+    owned = {"plant", "report.json", "report.md", "prediction.png"}
     with atomic_directory(out / OUTPUT_DIR, owned) as staging:
         report.write(staging, plant, header, summary, prediction, first.period_s)
-    return out / OUTPUT_DIR / f"{name}.yaml"
+    return out / OUTPUT_DIR / "plant" / f"{name}.yaml"
 
 
 @hydra.main(config_path=str(CONFIG_DIR), config_name="sysid", version_base="1.3")
@@ -118,8 +119,9 @@ def main(cfg: DictConfig) -> None:
         path = identify(cfg, Path(HydraConfig.get().runtime.output_dir))
     except (data.SysidError, RecordingError, ConfigError, PlantConfigError) as error:
         raise SystemExit(f"rip-sysid: error: {error}") from None
-    print(f"rip-sysid: wrote {path} and {path.parent / 'report.md'}")
-    print(path.with_name("report.md").read_text())
+    identified = path.parent.parent.resolve()
+    print((identified / "report.md").read_text())
+    print(f"rip-sysid: wrote {path}; use it with: hydra.searchpath=[file://{identified}] plant={path.stem}")
 
 
 if __name__ == "__main__":

@@ -138,8 +138,10 @@ def plot_prediction(prediction: Prediction, period: float, path: Path) -> None:
 
 def write(out: Path, plant: PlantParams, header: Sequence[str], report: dict, prediction: Prediction | None,
           period: float) -> None:  # fmt: skip
-    """Every output into `out` (a staging directory the caller swaps in as one set)."""
-    plant_file = f"{plant.name}.yaml"
+    """Every output into `out` (a staging directory the caller swaps in as one set); the plant file in
+    `out/plant/`, so that `out` serves as a Hydra config directory (`hydra.searchpath`)."""
+    plant_file = f"plant/{plant.name}.yaml"
+    (out / "plant").mkdir()
     write_text(out / plant_file, plant_yaml(plant, header))
     write_json(out / "report.json", report)
     write_text(out / "report.md", markdown(report, plant_file))

@@ -8,6 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rip_torchrl.config import compose_config
+from rip_torchrl.envs.factory import make_base_env
 from rip_torchrl.evaluation.recording import Recording
 from rip_torchrl.plant.params import load_plant
 from rip_torchrl.sysid.cli import OUTPUT_DIR, compose_sysid_config, identify
@@ -18,17 +20,20 @@ from .conftest import simulate_recording
 
 def test_identify_writes_a_plant_file_in_the_schema_and_a_report(hidden, excitation_file, tmp_path):
     plant_file = identify(compose_sysid_config([f"recordings=[{excitation_file}]", "name=my_rig"]), tmp_path)
-    assert plant_file == tmp_path / OUTPUT_DIR / "my_rig.yaml"
-    assert sorted(path.name for path in plant_file.parent.iterdir()) == [
-        "my_rig.yaml", "prediction.png", "report.json", "report.md"]  # fmt: skip
+    identified = tmp_path / OUTPUT_DIR
+    assert plant_file == identified / "plant" / "my_rig.yaml"
+    assert sorted(path.name for path in identified.iterdir()) == ["plant", "prediction.png", "report.json", "report.md"]
     plant = load_plant(plant_file)  # the INTERFACES.md schema, validated like any user's plant file
     assert plant.name == "my_rig"
     assert plant.pendulum.inertia == pytest.approx(hidden.pendulum.inertia, rel=0.03)
     assert plant.pendulum.com == hidden.pendulum.com  # measured by the user: not fitted
-    report = json.loads((plant_file.parent / "report.json").read_text())
+    report = json.loads((identified / "report.json").read_text())
     assert report["kept_prior"] == []
     assert max(report["holdout_prediction_rms_rad"].values()) < 0.05
-    assert "| `pendulum.inertia` |" in (plant_file.parent / "report.md").read_text()
+    assert "| `pendulum.inertia` |" in (identified / "report.md").read_text()
+    # identified/ is a config directory: the tools compose the plant from it by name
+    cfg = compose_config([f"hydra.searchpath=[file://{identified}]", "plant=my_rig"])
+    assert make_base_env(cfg).plant == plant
 
 
 def _saved(recording: Recording, path: Path) -> Path:
