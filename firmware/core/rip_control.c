@@ -90,6 +90,8 @@ void rip_controller_init(rip_controller *controller)
     controller->previous_action = 0.0f;
     rip_filter_reset(&controller->filter);
     rip_excitation_stop(&controller->excitation);
+    controller->stall_count = 0;
+    controller->stall_steps = 0;
 }
 
 bool rip_controller_command(rip_controller *controller, rip_command command)
@@ -140,6 +142,22 @@ uint8_t rip_controller_raise(rip_controller *controller, uint8_t faults)
     return fresh;
 }
 
+/* ENCODER: the previous step drove hard (|action| >= RIP_STALL_ACTION) and the arm count has not moved for
+ * RIP_STALL_STEPS such steps in a row. */
+static uint8_t check_encoder(rip_controller *controller, int32_t arm_count)
+{
+    bool driven = controller->state == RIP_STATE_RUN && fabsf(controller->previous_action) >= RIP_STALL_ACTION;
+    if (!driven || arm_count != controller->stall_count) {
+        controller->stall_count = arm_count;
+        controller->stall_steps = 0;
+        return 0;
+    }
+    if (++controller->stall_steps < RIP_STALL_STEPS) {
+        return 0;
+    }
+    return rip_controller_raise(controller, RIP_FAULT_ENCODER);
+}
+
 void rip_controller_step(rip_controller *controller, int32_t arm_count, int32_t pendulum_count,
                          rip_step_output *out)
 {
@@ -151,6 +169,7 @@ void rip_controller_step(rip_controller *controller, int32_t arm_count, int32_t 
     if (controller->state == RIP_STATE_RUN && fabsf(angle[0]) > RIP_ARM_LIMIT_RAD) {
         out->new_faults |= rip_controller_raise(controller, RIP_FAULT_ARM_LIMIT);
     }
+    out->new_faults |= check_encoder(controller, arm_count);
     if (controller->state == RIP_STATE_RUN && controller->excitation.signal != 0) {
         if (rip_excitation_running(&controller->excitation)) {
             out->action = rip_excitation_next(&controller->excitation, angle[0], controller->filter.velocity[0]);

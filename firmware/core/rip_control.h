@@ -28,12 +28,21 @@ typedef struct {
     int8_t direction;  /* +1 toward +theta, -1 toward -theta, 0 coasting (motor off) */
 } rip_pwm;
 
+/* An arm encoder that reads nothing while the motor drives: |action| at least RIP_STALL_ACTION (half the
+ * supply) for RIP_STALL_STEPS control steps (200 ms at 200 Hz) without the arm count changing. A connected
+ * arm moves many counts in that time (seed_rip: a count in ~20 ms from rest at full voltage); an unplugged
+ * encoder, a broken coupling or a blocked arm does not, and the policy would drive on blind. */
+#define RIP_STALL_ACTION 0.5f
+#define RIP_STALL_STEPS 40u
+
 typedef struct {
     rip_state state;
     uint8_t faults;
     float previous_action;
     rip_velocity_filter filter;
     rip_exciter excitation; /* runs in RUN in place of the policy while its signal is set */
+    int32_t stall_count;    /* the arm count when the current run of hard-driven steps began */
+    uint32_t stall_steps;   /* consecutive steps with |action| >= RIP_STALL_ACTION and that count */
 } rip_controller;
 
 typedef struct {

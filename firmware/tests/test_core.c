@@ -269,8 +269,8 @@ static void test_excitation_prbs_holds_plus_minus_the_clamped_amplitude_then_goe
     rip_step_output out;
     float previous = 0.0f;
     int positive = 0, negative = 0;
-    for (int step = 0; step < 50; ++step) {
-        rip_controller_step(&controller, 0, (int32_t)RIP_COUNTS_PER_REVOLUTION / 2, &out);
+    for (int step = 0; step < 50; ++step) { /* the arm moving (a still one is an ENCODER fault at this drive) */
+        rip_controller_step(&controller, step % 3, (int32_t)RIP_COUNTS_PER_REVOLUTION / 2, &out);
         CHECK(out.action == RIP_EXCITATION_MAX_FRACTION || out.action == -RIP_EXCITATION_MAX_FRACTION);
         CHECK_NEAR(out.voltage, out.action * RIP_MAX_VOLTAGE_V, 0.0);
         if (step % 2 == 1) {
@@ -347,6 +347,39 @@ static void test_excitation_centring_pulls_the_arm_back_within_the_clamp(void)
     request.centring_v_per_rad = 1.0f;
     request.centring_v_s_per_rad = NAN;
     CHECK(!rip_controller_excite(&controller, &request));
+}
+
+static void test_an_arm_that_never_moves_under_half_the_supply_is_an_encoder_fault(void)
+{
+    rip_controller controller;
+    rip_controller_init(&controller);
+    rip_excite_message request = prbs_request(24.0f, 1000u, 1000u); /* one level: half the supply */
+    CHECK(rip_controller_excite(&controller, &request));
+    rip_step_output out;
+    int32_t hanging = (int32_t)RIP_COUNTS_PER_REVOLUTION / 2;
+    /* A connected arm moves: a count every few steps keeps the check quiet for as long as it lasts. */
+    for (int step = 0; step < 200; ++step) {
+        rip_controller_step(&controller, step / 5, hanging, &out);
+        CHECK_INT(out.new_faults, 0);
+    }
+    /* An unplugged encoder: the count stops while the motor is driven. */
+    uint32_t steps = 0;
+    while (controller.state == RIP_STATE_RUN && steps < 100u) {
+        rip_controller_step(&controller, 40, hanging, &out);
+        ++steps;
+    }
+    CHECK_INT(controller.state, RIP_STATE_FAULT);
+    CHECK_INT(out.new_faults, RIP_FAULT_ENCODER);
+    CHECK_INT(steps, RIP_STALL_STEPS + 1u); /* the step the count stopped, then RIP_STALL_STEPS more */
+    CHECK(out.voltage == 0.0f);
+    /* Below half the supply a still arm is no fault: a balance holds the arm still at small voltages. */
+    rip_controller_command(&controller, RIP_COMMAND_RESET);
+    request = prbs_request(11.0f, 1000u, 1000u);
+    CHECK(rip_controller_excite(&controller, &request));
+    for (int step = 0; step < 200; ++step) {
+        rip_controller_step(&controller, 0, hanging, &out);
+    }
+    CHECK_INT(controller.state, RIP_STATE_RUN);
 }
 
 static void test_excitation_keeps_the_arm_limit_fault(void)
@@ -539,7 +572,7 @@ static void test_supervised_mode_needs_the_host_alive(void)
     command(&app, RIP_COMMAND_ARM, 0);
     for (int period = 0; period < 30; ++period) {
         host_clock_us += RIP_PERIOD_US;
-        rip_app_control_step(&app, 0, (int32_t)RIP_COUNTS_PER_REVOLUTION / 2);
+        rip_app_control_step(&app, period % 3, (int32_t)RIP_COUNTS_PER_REVOLUTION / 2); /* a moving arm */
         if (period % 10 == 0) {
             command(&app, RIP_COMMAND_PING, 0); /* every 50 ms: inside the 100 ms timeout */
         }
@@ -549,7 +582,7 @@ static void test_supervised_mode_needs_the_host_alive(void)
     host_uart_length = 0;
     for (int period = 0; period < 30; ++period) { /* 150 ms without a frame */
         host_clock_us += RIP_PERIOD_US;
-        rip_app_control_step(&app, 0, (int32_t)RIP_COUNTS_PER_REVOLUTION / 2);
+        rip_app_control_step(&app, period % 3, (int32_t)RIP_COUNTS_PER_REVOLUTION / 2);
         rip_app_poll(&app);
     }
     CHECK_INT(app.controller.state, RIP_STATE_FAULT);
@@ -698,6 +731,7 @@ int main(void)
     RUN(test_excitation_prbs_holds_plus_minus_the_clamped_amplitude_then_goes_idle);
     RUN(test_excitation_chirp_stays_within_its_amplitude_and_bad_requests_are_refused);
     RUN(test_excitation_centring_pulls_the_arm_back_within_the_clamp);
+    RUN(test_an_arm_that_never_moves_under_half_the_supply_is_an_encoder_fault);
     RUN(test_excitation_keeps_the_arm_limit_fault);
     RUN(test_app_excite_frame_is_answered_and_starts_at_step_0);
     printf("core unit tests: %d checks, %d failures\n", unit_checks, unit_failures);

@@ -20,9 +20,16 @@ class BuildError(RuntimeError):
 
 
 def make_command(
-    goals: Sequence[str], precision: str = "f32", policy_dir: Path | None = None, config: Sequence[str] = ()
+    goals: Sequence[str],
+    precision: str = "f32",
+    policy_dir: Path | None = None,
+    config: Sequence[str] = (),
+    encoder_signs: tuple[int, int] = (1, 1),
 ) -> list[str]:
-    """The exact `make` command line (run from anywhere: it uses -C)."""
+    """The exact `make` command line (run from anywhere: it uses -C). `encoder_signs` (arm, pendulum), each
+    1 or -1, count an stm32f4 board's encoders the other way (a reversed channel, docs/hardware.md)."""
+    if any(sign not in (1, -1) for sign in encoder_signs):
+        raise BuildError(f"encoder signs = {encoder_signs}: each must be 1 or -1")
     if precision not in PRECISIONS:
         raise BuildError(f"precision = {precision!r}: expected one of {', '.join(PRECISIONS)}")
     command = ["make", "--no-print-directory", "-C", str(FIRMWARE_DIR), f"PRECISION={precision}"]
@@ -36,6 +43,9 @@ def make_command(
         command.append(f"POLICY_DIR={Path(policy_dir).resolve()}")
     if config:
         command.append(f"CONFIG={' '.join(config)}")
+    for name, sign in zip(("ARM_ENCODER_SIGN", "PENDULUM_ENCODER_SIGN"), encoder_signs, strict=True):
+        if sign != 1:
+            command.append(f"{name}={sign}")
     return [*command, *goals]
 
 
@@ -46,11 +56,11 @@ def image_path(target: str, precision: str = "f32", suffix: str = ".elf") -> Pat
 
 
 def run_make(goals: Sequence[str], precision: str = "f32", policy_dir: Path | None = None,
-             config: Sequence[str] = ()) -> str:  # fmt: skip
+             config: Sequence[str] = (), encoder_signs: tuple[int, int] = (1, 1)) -> str:  # fmt: skip
     """Run make and return its output; BuildError with the output if it fails."""
     if shutil.which("arm-none-eabi-gcc") is None:
         raise BuildError("arm-none-eabi-gcc not found: install the toolchain with `make toolchain`")
-    command = make_command(goals, precision, policy_dir, config)
+    command = make_command(goals, precision, policy_dir, config, encoder_signs)
     result = subprocess.run(command, capture_output=True, text=True)
     output = result.stdout + result.stderr
     if result.returncode != 0:

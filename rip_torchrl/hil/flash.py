@@ -123,12 +123,23 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--policy-dir", type=Path, default=None, help="default: export/reference, else a random actor")
     parser.add_argument("--port", type=int, default=None, help="QEMU's TCP serial port (default: a free one)")
     parser.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
+    parser.add_argument(
+        "--arm-encoder-sign",
+        type=int,
+        choices=(1, -1),
+        default=1,
+        help="-1: count the arm encoder the other way (a reversed channel; docs/hardware.md)",
+    )
+    parser.add_argument(
+        "--pendulum-encoder-sign", type=int, choices=(1, -1), default=1, help="-1: the same for the pendulum encoder"
+    )
     parser.add_argument("overrides", nargs="*", help="Hydra overrides for the constants header")
     args = parser.parse_args(argv)
+    signs = (args.arm_encoder_sign, args.pendulum_encoder_sign)
     try:
         elf = image_path(args.target, args.precision)
         goals = [args.target] if args.target == "qemu" else ["stm32f4"]
-        build = make_command(goals, args.precision, args.policy_dir, args.overrides)
+        build = make_command(goals, args.precision, args.policy_dir, args.overrides, signs)
         if args.target == "qemu":
             run = qemu_command(elf, args.port or free_tcp_port())
         else:
@@ -139,7 +150,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             return
         if args.target == "stm32f4":
             check_tool(args.tool)
-        print(run_make(goals, args.precision, args.policy_dir, args.overrides).strip().splitlines()[-1])
+        print(run_make(goals, args.precision, args.policy_dir, args.overrides, signs).strip().splitlines()[-1])
         if args.target == "qemu":
             boot_qemu(elf, args.port or free_tcp_port())
             return

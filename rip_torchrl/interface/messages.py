@@ -12,10 +12,9 @@ from dataclasses import dataclass
 
 from rip_torchrl.interface.observation import OBSERVATION_DIM
 
-PROTOCOL_VERSION = (
-    4  # 4: EXCITE's arm centring; 3: RECORD, EXCITE; 2: COMMAND READY, fault RESTART. Any change to this table
-    # changes it (PROTOCOL.md)
-)
+# 4: EXCITE's arm centring, fault ENCODER; 3: RECORD, EXCITE; 2: COMMAND READY, fault RESTART.
+# Any change to the table below changes it (PROTOCOL.md).
+PROTOCOL_VERSION = 4
 MAX_BODY = 56  # bytes; the largest body below must fit
 FRAME_OVERHEAD = 4  # version, type, crc16
 
@@ -182,6 +181,8 @@ ENUMERATIONS: tuple[Enumeration, ...] = (
         ("LINK_LOSS", 1 << 3, "the host (plant in HIL, or supervisor) went silent"),
         ("POLICY", 1 << 4, "the policy returned a non-finite action"),
         ("RESTART", 1 << 5, "a reset other than power-on: the encoders' zero is lost (RESET re-zeroes)"),
+        ("ENCODER", 1 << 6, "the arm did not move a count under half the supply for 200 ms: an unplugged arm "
+         "encoder, or a stalled motor"),
     ), flags=True),
     Enumeration("Command", "what a COMMAND frame asks", (
         ("ARM", 1, "IDLE -> RUN; refused in FAULT"),

@@ -24,7 +24,7 @@ from rip_torchrl.hil.loop import (
     trajectories,
 )
 from rip_torchrl.hil.protocol import Board, Command, Excitation, Excite, Fault, FaultReport, State
-from rip_torchrl.plant.dynamics import coefficients
+from rip_torchrl.plant.dynamics import Coefficients, coefficients
 from rip_torchrl.plant.params import load_plant
 from rip_torchrl.sysid.cli import compose_sysid_config, identify
 from rip_torchrl.task.reset import ResetDistribution
@@ -81,6 +81,21 @@ def test_lock_step_episodes_from_seeded_resets(firmware, plant_env):
         f"rms voltage {metrics['rms_voltage'].tolist()} V, host link {firmware.link.counters}"
     )
     assert firmware.link.counters.dropped == 0
+
+
+def test_a_blocked_arm_under_full_drive_latches_the_encoder_fault(firmware, plant_env):
+    """The arm a million times heavier (blocked, or an unplugged encoder reading a constant): the policy's
+    swing-up drives at full voltage, the arm count never changes, and after 200 ms the firmware latches
+    ENCODER and sends 0 V instead of driving on blind."""
+    session = HilSession(firmware.link, firmware.ready, plant_env, seed=0)
+    nominal = Coefficients(*(value.reshape(()) for value in plant_env.coefficients))
+    blocked = EpisodeConditions(nominal._replace(arm_side_inertia=nominal.arm_side_inertia * 1e6))
+    hanging = torch.tensor([0.0, np.pi, 0.0, 0.0, 0.0])
+    episode = session.run_episode(hanging, steps=120, conditions=blocked)
+    assert [report.faults for report in episode.faults] == [Fault.ENCODER]
+    faulted = int((episode.firmware_states == State.FAULT).nonzero()[0])
+    assert 40 <= faulted <= 60, "RIP_STALL_STEPS (200 ms) after the drive reached half the supply"
+    assert (episode.voltages[faulted:] == 0).all() and episode.voltages[:faulted].abs().max() > 12.0
 
 
 def test_arm_past_its_limit_latches_fault_and_zero_volts(firmware, plant_env):

@@ -39,6 +39,12 @@ def test_flash_dry_run_prints_the_exact_commands(capsys):
     flash.main(["--dry-run", "--target", "qemu", "--port", "5555"])
     program = capsys.readouterr().out.strip().splitlines()[1]
     assert "tcp:127.0.0.1:5555,server=on,wait=on,nodelay=on" in program and "mps2-an386" in program
+    flash.main(["--dry-run", "--arm-encoder-sign", "-1"])  # a reversed arm channel, fixed in the build
+    build = capsys.readouterr().out.strip().splitlines()[0]
+    assert " ARM_ENCODER_SIGN=-1 " in build and "PENDULUM_ENCODER_SIGN" not in build
+    with pytest.raises(SystemExit):
+        flash.main(["--dry-run", "--pendulum-encoder-sign", "2"])
+    assert "argument --pendulum-encoder-sign: invalid choice: 2" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("tool", ["openocd", "pyocd"])
