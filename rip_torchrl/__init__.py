@@ -7,4 +7,6 @@ gymnasium adapters), `control` (classical baseline controllers).
 
 import gymnasium
 
-gymnasium.register(id="rip_torchrl/SwingUp-v0", entry_point="rip_torchrl.envs.gym_env:SwingUpEnv")
+gymnasium.register(
+    id="rip_torchrl/SwingUp-v0", entry_point="rip_torchrl.envs.gym_env:SwingUpEnv", max_episode_steps=1000
+)  # conf/env/default.yaml: 5 s at 200 Hz (tests/envs/test_gym_env.py)

@@ -3,6 +3,10 @@
 A thin wrapper over the TorchRL env with batch size () built from the default
 Hydra config (or the given overrides), so dynamics, observation, reward and
 reset are the same code, not a copy.
+
+    gymnasium.make("rip_torchrl/SwingUp-v0", render_mode="rgb_array")
+    gymnasium.make("rip_torchrl/SwingUp-v0", overrides=["plant=qube_servo2", "env=sim2real"])
+    gymnasium.make("rip_torchrl/SwingUp-v0", compile_dynamics=True)   # ~4x faster steps after a compile
 """
 
 from __future__ import annotations
@@ -16,18 +20,36 @@ import torch
 
 from rip_torchrl.config import compose_config
 from rip_torchrl.envs.factory import make_env
-from rip_torchrl.interface.observation import OBSERVATION_DIM
+from rip_torchrl.evaluation.plots import PendulumDrawing
+from rip_torchrl.interface.observation import OBSERVATION_DIM, OBSERVATION_KEYS
+
+
+def observation_bounds(env) -> np.ndarray:
+    """Finite bounds of eq. 16's observation [7]: sines, cosines and the previous action within 1, both
+    velocities within the motor's no-load speed max_voltage / k_e (rad/s), which the back-EMF caps the arm
+    at and no pendulum swing inside the arm's travel comes near."""
+    motor = env.base_env.plant.motor
+    speed = motor.max_voltage / motor.back_emf_constant
+    bounds = {"arm_velocity": speed, "pendulum_velocity": speed}  # the rest: sines, cosines, the action
+    return np.array([bounds.get(key, 1.0) for key in OBSERVATION_KEYS], dtype=np.float32)
 
 
 class SwingUpEnv(gymnasium.Env):
     """Observation: float32 [7] of eq. 16; action: float32 [1] in [-1, 1]."""
 
-    metadata = {"render_modes": []}  # noqa: RUF012 - gymnasium's class-level convention
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}  # noqa: RUF012 - gymnasium's class-level convention
 
-    def __init__(self, overrides: Sequence[str] = ()) -> None:
+    def __init__(self, overrides: Sequence[str] = (), render_mode: str | None = None,
+                 compile_dynamics: bool = False) -> None:  # fmt: skip
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode = {render_mode!r}: expected None or one of {self.metadata['render_modes']}")
+        overrides = [*overrides, *(["env.compile_dynamics=true"] if compile_dynamics else [])]
         self._env = make_env(compose_config(overrides), batch_size=())
-        self.observation_space = gymnasium.spaces.Box(-np.inf, np.inf, (OBSERVATION_DIM,), dtype=np.float32)
+        high = observation_bounds(self._env)
+        self.observation_space = gymnasium.spaces.Box(-high, high, (OBSERVATION_DIM,), dtype=np.float32)
         self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
+        self.render_mode = render_mode
+        self._drawing = None
         self._tensordict = None
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -52,6 +74,17 @@ class SwingUpEnv(gymnasium.Env):
             bool(next_td["truncated"]),
             self._info(next_td),
         )
+
+    def render(self) -> np.ndarray | None:
+        """rgb_array: the arm from above and the pendulum along it, uint8 [H, W, 3]."""
+        if self.render_mode is None or self._tensordict is None:
+            return None
+        if self._drawing is None:
+            plant = self._env.base_env.plant
+            self._drawing = PendulumDrawing(plant.arm.length, plant.pendulum.length, size=(6, 3))
+        theta, phi = (float(value) for value in self._tensordict["state"][:2])
+        self._drawing.draw(theta, phi)
+        return self._drawing.rgb()
 
     @staticmethod
     def _observation(tensordict) -> np.ndarray:
