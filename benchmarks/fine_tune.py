@@ -9,8 +9,10 @@ over 100 seeded resets; the first `--plants` on which it succeeds on fewer than 
     rip-train init_from=export/reference/training_run/best.pt env=identified plant.<key>=<value> ...
               train.max_frames=<frames> train.eval_every_frames=5000 train.actor_hold_frames=5000
 
-(the reference ships its actor, not its critics: they start fresh and learn while the actor is held), and
-`--scratch` also trains one plant from scratch for comparison. Goal: >= 99 % within 20k frames and 3 min.
+(the reference ships its actor, not its critics: they start fresh and learn while the actor is held).
+`--source <run dir | .pt>` starts from another agent instead (a run dir: its whole agent, critics
+included; `--hold 0`), with `--extra` overrides it was trained with, and `--scratch N` also trains one
+plant from scratch for N frames for comparison. Goal: >= 99 % within 20k frames and 3 min.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from rip_torchrl.evaluation.cli import compose_eval_config
 from rip_torchrl.evaluation.policies import load_policy
 from rip_torchrl.evaluation.rollout import run_episodes
 from rip_torchrl.plant.params import load_plant
+from rip_torchrl.rl.fine_tune import load_initial_agent
 
 REFERENCE = Path("export/reference")
 
@@ -38,18 +41,22 @@ def plant_overrides(plant) -> list[str]:
     return [f"plant.{key}={plant.value(key):.6g}" for key in (*UNMEASURED, "motor.back_emf_constant")]
 
 
-def reference_success(overrides: list[str], episodes: int = 100) -> float:
+def source_success(source: Path, overrides: list[str], episodes: int = 100) -> float:
+    """rip-eval's success of the actor `source` starts from, on env=identified with `overrides`."""
     cfg = compose_eval_config(["env=identified", *overrides])
     env = make_env(cfg, batch_size=(episodes,), seed=0)
-    trajectories = run_episodes(env, load_policy("onnx", str(REFERENCE / "actor.onnx"), env), 0)
+    agent = load_initial_agent(str(source))
+    policy = load_policy("checkpoint", str(agent.path), env)
+    trajectories = run_episodes(env, policy, 0)
     return float(trajectories.metrics()["success"].float().mean())
 
 
-def train(run: Path, overrides: list[str], frames: int, init: bool) -> tuple[list[tuple[int, float]], float]:
+def train(run: Path, overrides: list[str], frames: int, source: Path | None,
+          hold: int) -> tuple[list[tuple[int, float]], float]:  # fmt: skip
     command = [str(Path(sys.executable).with_name("rip-train")), "env=identified", *overrides,
                f"train.max_frames={frames}", "train.eval_every_frames=5000", f"hydra.run.dir={run}"]  # fmt: skip
-    if init:
-        command += [f"init_from={REFERENCE / 'training_run' / 'best.pt'}", "train.actor_hold_frames=5000"]
+    if source is not None:
+        command += [f"init_from={source}", f"train.actor_hold_frames={hold}"]
     started = time.perf_counter()
     subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
     seconds = time.perf_counter() - started
@@ -65,27 +72,30 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=20000)
     parser.add_argument("--scratch", type=int, default=0, help="frames of one from-scratch run (0: none)")
     parser.add_argument("--out", type=Path, default=Path("outputs/bench_fine_tune"))
+    parser.add_argument("--source", type=Path, default=REFERENCE / "training_run" / "best.pt")
+    parser.add_argument("--hold", type=int, default=5000, help="train.actor_hold_frames of the fine-tuning runs")
+    parser.add_argument("--extra", nargs="*", default=[], help="overrides for every run (the source's reward, ...)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     prior = load_plant("seed_rip")
     candidates = []
     for seed in range(args.candidates):
-        overrides = plant_overrides(hidden_plant(prior, seed, 0.3))
-        candidates.append((seed, overrides, reference_success(overrides)))
-        print(f"hidden plant {seed}: the reference succeeds on {candidates[-1][2]:.0%}", flush=True)
+        overrides = [*plant_overrides(hidden_plant(prior, seed, 0.3)), *args.extra]
+        candidates.append((seed, overrides, source_success(args.source, overrides)))
+        print(f"hidden plant {seed}: {args.source} succeeds on {candidates[-1][2]:.0%}", flush=True)
         if sum(success < 0.5 for *_, success in candidates) == args.plants:
             break
     # The plants it fails on most (below half where there are enough of them).
     chosen = sorted(candidates, key=lambda candidate: candidate[2])[: args.plants]
     for seed, overrides, success in chosen:
-        curve, seconds = train(args.out / f"plant_{seed}", overrides, args.frames, init=True)
+        curve, seconds = train(args.out / f"plant_{seed}", overrides, args.frames, args.source, args.hold)
         first = next((frames for frames, rate in curve if rate >= 0.99), None)
         rates = [f"{rate:.0%}" for _, rate in curve]
-        print(f"plant {seed} (reference {success:.0%}): fine-tuned evaluation {rates} at {[f for f, _ in curve]} "
+        print(f"plant {seed} (source {success:.0%}): fine-tuned evaluation {rates} at {[f for f, _ in curve]} "
               f"frames; first >= 99 % at {first}; {seconds / 60:.1f} min", flush=True)  # fmt: skip
     if args.scratch and chosen:
         seed, overrides, _ = chosen[0]
-        curve, seconds = train(args.out / f"scratch_{seed}", overrides, args.scratch, init=False)
+        curve, seconds = train(args.out / f"scratch_{seed}", overrides, args.scratch, None, 0)
         first = next((frames for frames, rate in curve if rate >= 0.99), None)
         print(f"plant {seed} from scratch: first >= 99 % at {first} frames; best {max(r for _, r in curve):.0%}; "
               f"{seconds / 60:.1f} min", flush=True)  # fmt: skip

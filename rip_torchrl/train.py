@@ -73,6 +73,7 @@ PRIVILEGED_KEYS = ("privileged", ("next", "privileged"))
 LAST_CHECKPOINT = "last.pt"
 BEST_CHECKPOINT = "best.pt"
 FINAL_ACTOR = "actor.pt"
+FINAL_AGENT = "agent.pt"  # last.pt without the replay buffer: small enough to ship, what init_from starts from
 # conf/config.yaml's hydra.output_subdir: no .hydra/ for a resumed run, whose run dir already has its own.
 OmegaConf.register_new_resolver("hydra_subdir_unless_resume", lambda resume: None if resume else ".hydra", replace=True)
 
@@ -263,6 +264,9 @@ def _train(cfg: DictConfig, run_dir: Path) -> str:
             actor_optimizer.load_state_dict(initial.state["actor_optimizer"])
             critic_optimizer.load_state_dict(initial.state["critic_optimizer"])
             if cfg.get("init_from_replay_buffer"):
+                if "replay_buffer" not in initial.state:
+                    raise checkpoint.CheckpointError(f"init_from_replay_buffer: {initial.path} holds no replay "
+                                                     "buffer (only last.pt does)")  # fmt: skip
                 buffer.load_state_dict(initial.state["replay_buffer"])
     if cfg.resume:
         state = checkpoint.load(last)
@@ -296,6 +300,19 @@ def _train(cfg: DictConfig, run_dir: Path) -> str:
                 "config": OmegaConf.to_container(cfg, resolve=True),
             },
             last,
+        )
+
+    def save_agent(path: Path) -> None:
+        checkpoint.atomic_save(
+            {
+                "loss": loss.state_dict(),
+                "actor": averaged_actor.module.state_dict(),
+                "actor_optimizer": actor_optimizer.state_dict(),
+                "critic_optimizer": critic_optimizer.state_dict(),
+                "algo": vars(settings.algo),
+                "frames": progress.frames,
+            },
+            path,
         )
 
     def save_actor(path: Path) -> None:
@@ -425,6 +442,7 @@ def _train(cfg: DictConfig, run_dir: Path) -> str:
     bar.close()
     signal.signal(signal.SIGINT, previous_handler)
     save_actor(run_dir / FINAL_ACTOR)
+    save_agent(run_dir / FINAL_AGENT)
     print(f"stopped: {reason} after {progress.frames} frames, {progress.episodes} episodes; run dir {run_dir}")
     return reason
 

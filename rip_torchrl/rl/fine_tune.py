@@ -1,8 +1,9 @@
 """Starting a run from a trained agent (`rip-train init_from=<run dir | .pt>`): fine-tuning on another plant.
 
-A full training checkpoint (`last.pt`) brings the actor, the critics, their targets, both optimizers and
-the averaged actor (and, on request, the replay buffer); an actor file (`best.pt`, `actor.pt`) brings the
-actor alone, and the critics start fresh. The new run has its own directory, counters and schedule; its
+A full training checkpoint (`last.pt`, or `agent.pt`: the same without the replay buffer, written when a
+run ends) brings the actor, the critics, their targets, both optimizers and the averaged actor (and, from
+`last.pt` on request, the replay buffer); an actor file (`best.pt`, `actor.pt`) brings the actor alone,
+and the critics start fresh. The new run has its own directory, counters and schedule; its
 config records `init_from`, and `rip-export` copies that config into the export.
 """
 
@@ -17,8 +18,8 @@ from torch import nn
 from rip_torchrl.rl import checkpoint
 from rip_torchrl.rl.checkpoint import CheckpointError
 
-FULL_CHECKPOINT = "last.pt"
-ACTOR_CHECKPOINT = "best.pt"
+# What a run directory is started from, first found first: the whole agent, then the actor alone.
+RUN_FILES = ("last.pt", "agent.pt", "best.pt")
 
 
 @dataclass(frozen=True)
@@ -33,14 +34,13 @@ class InitialAgent:
 
 
 def load_initial_agent(init_from: str) -> InitialAgent:
-    """The agent in `init_from`: a run directory (its last.pt, else its best.pt) or a checkpoint file."""
+    """The agent in `init_from`: a run directory (its first of `RUN_FILES`) or a checkpoint file."""
     path = Path(init_from)
     if path.is_dir():
-        candidates = [path / FULL_CHECKPOINT, path / ACTOR_CHECKPOINT]
-        found = [candidate for candidate in candidates if candidate.is_file()]
+        found = [path / name for name in RUN_FILES if (path / name).is_file()]
         if not found:
-            raise CheckpointError(f"init_from = {init_from}: a directory without {FULL_CHECKPOINT} or "
-                                  f"{ACTOR_CHECKPOINT} (not a rip-train run directory)")  # fmt: skip
+            raise CheckpointError(f"init_from = {init_from}: a directory without {', '.join(RUN_FILES)} "
+                                  "(not a rip-train run directory)")  # fmt: skip
         path = found[0]
     state = checkpoint.load(path)
     if "loss" not in state and "actor" not in state:

@@ -47,7 +47,7 @@ def test_smoke_training_through_the_cli(tmp_path, algo):
     result = _run(tmp_path, f"algo={algo}", "train.max_frames=384")
     assert result.returncode == 0, result.stderr[-3000:]
     assert "stopped: reached max_frames = 384" in result.stdout
-    for name in ("last.pt", "best.pt", "actor.pt", ".hydra/config.yaml"):
+    for name in ("last.pt", "best.pt", "actor.pt", "agent.pt", ".hydra/config.yaml"):
         assert (tmp_path / name).is_file(), name
     losses = list((tmp_path / "logs" / "scalars" / "train").glob("loss_*.csv"))
     assert losses, "no loss logged"
@@ -270,6 +270,9 @@ def test_init_from_a_run_starts_a_new_run_from_every_piece_of_its_agent(tmp_path
     assert after["progress"]["frames"] == 32, "a new run: its own counters"
     assert len(after["replay_buffer"]["_storage"]["_storage"]["observation"]) >= 32
     assert OmegaConf.load(tuned / ".hydra" / "config.yaml").init_from == str(source)
+    agent = checkpoint.load(source / "agent.pt")  # the whole agent without the buffer: what a release ships
+    assert "replay_buffer" not in agent
+    assert all(torch.equal(agent["loss"][key], value) for key, value in before["loss"].items())
     assert _run(with_buffer, f"init_from={source}", "init_from_replay_buffer=true", *no_updates).returncode == 0
     buffer = checkpoint.load(with_buffer / "last.pt")["replay_buffer"]
     assert int(buffer["_storage"]["_len"]) == int(before["replay_buffer"]["_storage"]["_len"]) + 32
@@ -294,7 +297,7 @@ def test_init_from_an_actor_file_loads_the_actor_and_fresh_critics(tmp_path):
     ("overrides", "message"),
     [
         (["init_from={tmp}/nowhere"], "{tmp}/nowhere: no such checkpoint file"),
-        (["init_from={tmp}"], "init_from = {tmp}: a directory without last.pt or best.pt"),
+        (["init_from={tmp}"], "init_from = {tmp}: a directory without last.pt, agent.pt, best.pt"),
         (["init_from={tmp}/source", "algo.hidden_sizes=[32,32]"],
          "init_from = {tmp}/source/last.pt: its agent does not fit this run's algo"),
     ],
