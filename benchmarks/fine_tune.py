@@ -80,7 +80,7 @@ def main() -> None:
     prior = load_plant("seed_rip")
     candidates = []
     for seed in range(args.candidates):
-        overrides = [*plant_overrides(hidden_plant(prior, seed, 0.3)), *args.extra]
+        overrides = plant_overrides(hidden_plant(prior, seed, 0.3))
         candidates.append((seed, overrides, source_success(args.source, overrides)))
         print(f"hidden plant {seed}: {args.source} succeeds on {candidates[-1][2]:.0%}", flush=True)
         if sum(success < 0.5 for *_, success in candidates) == args.plants:
@@ -88,7 +88,8 @@ def main() -> None:
     # The plants it fails on most (below half where there are enough of them).
     chosen = sorted(candidates, key=lambda candidate: candidate[2])[: args.plants]
     for seed, overrides, success in chosen:
-        curve, seconds = train(args.out / f"plant_{seed}", overrides, args.frames, args.source, args.hold)
+        curve, seconds = train(args.out / f"plant_{seed}", [*overrides, *args.extra], args.frames, args.source,
+                               args.hold)  # fmt: skip
         first = next((frames for frames, rate in curve if rate >= 0.99), None)
         rates = [f"{rate:.0%}" for _, rate in curve]
         print(f"plant {seed} (source {success:.0%}): fine-tuned evaluation {rates} at {[f for f, _ in curve]} "
