@@ -285,13 +285,19 @@ def _train(cfg: DictConfig, run_dir: Path) -> str:
     if saved_average is not None:
         averaged_actor.load_state_dict(saved_average)
 
+    # The three files a run writes nest: actor.pt/best.pt (the averaged actor) in agent.pt (and the critics,
+    # targets, optimizers) in last.pt (and the buffer, counters and RNG a resume continues from).
+    def actor_state() -> dict:
+        return {"actor": averaged_actor.module.state_dict(), "algo": vars(settings.algo), "frames": progress.frames}
+
+    def agent_state() -> dict:
+        return {**actor_state(), "loss": loss.state_dict(), "actor_optimizer": actor_optimizer.state_dict(),
+                "critic_optimizer": critic_optimizer.state_dict()}  # fmt: skip
+
     def save_last() -> None:
         checkpoint.atomic_save(
             {
-                "loss": loss.state_dict(),
-                "actor": averaged_actor.module.state_dict(),
-                "actor_optimizer": actor_optimizer.state_dict(),
-                "critic_optimizer": critic_optimizer.state_dict(),
+                **agent_state(),
                 "replay_buffer": buffer.state_dict(),
                 "progress": vars(progress),
                 "torch_rng": torch.get_rng_state(),
@@ -300,24 +306,6 @@ def _train(cfg: DictConfig, run_dir: Path) -> str:
                 "config": OmegaConf.to_container(cfg, resolve=True),
             },
             last,
-        )
-
-    def save_agent(path: Path) -> None:
-        checkpoint.atomic_save(
-            {
-                "loss": loss.state_dict(),
-                "actor": averaged_actor.module.state_dict(),
-                "actor_optimizer": actor_optimizer.state_dict(),
-                "critic_optimizer": critic_optimizer.state_dict(),
-                "algo": vars(settings.algo),
-                "frames": progress.frames,
-            },
-            path,
-        )
-
-    def save_actor(path: Path) -> None:
-        checkpoint.atomic_save(
-            {"actor": averaged_actor.module.state_dict(), "algo": vars(settings.algo), "frames": progress.frames}, path
         )
 
     interrupted = False
@@ -400,7 +388,7 @@ def _train(cfg: DictConfig, run_dir: Path) -> str:
             logger.log_scalar("eval/elapsed_s", progress.elapsed_s, step=progress.frames)
             if eval_return > progress.best_eval_return:
                 progress.best_eval_return = eval_return
-                save_actor(run_dir / BEST_CHECKPOINT)
+                checkpoint.atomic_save(actor_state(), run_dir / BEST_CHECKPOINT)
         steps_per_second = (progress.frames - frames_at_start) / (time.perf_counter() - started)
         if progress.frames >= next_log:
             next_log = next_multiple(progress.frames, settings.logger.log_every_frames)
@@ -441,8 +429,8 @@ def _train(cfg: DictConfig, run_dir: Path) -> str:
     collector.shutdown()
     bar.close()
     signal.signal(signal.SIGINT, previous_handler)
-    save_actor(run_dir / FINAL_ACTOR)
-    save_agent(run_dir / FINAL_AGENT)
+    checkpoint.atomic_save(actor_state(), run_dir / FINAL_ACTOR)
+    checkpoint.atomic_save(agent_state(), run_dir / FINAL_AGENT)
     print(f"stopped: {reason} after {progress.frames} frames, {progress.episodes} episodes; run dir {run_dir}")
     return reason
 
