@@ -25,7 +25,20 @@ from rip_torchrl.hil.cli import main, run_fault_demo, seeded_resets
 from rip_torchrl.hil.link import SerialLink
 from rip_torchrl.hil.loop import HilSession
 from rip_torchrl.hil.monitor import Recorder, stream_port
-from rip_torchrl.hil.protocol import Board, Command, Fault, FaultReport, Mode, Ready, State
+from rip_torchrl.hil.protocol import (
+    Action,
+    Board,
+    Command,
+    CommandMessage,
+    Fault,
+    FaultReport,
+    Mode,
+    Ready,
+    Sensor,
+    State,
+    Status,
+    encode_frame,
+)
 from rip_torchrl.hil.qemu import QemuFirmware, free_tcp_port, qemu_command, symbol_addresses
 from tests.hil.gdb_remote import GdbRemote
 
@@ -189,3 +202,33 @@ def test_rip_hil_attaches_over_a_port_to_a_board_that_booted_earlier(stm32_image
     assert metrics["board"] == "stm32f4" and metrics["path"] == f"socket://127.0.0.1:{port}"
     assert metrics["aggregate"]["success"]["rate"] == 1.0
     assert metrics["link"]["dropped"] == 0
+
+
+def test_no_frame_is_lost_when_commands_arrive_back_to_back_with_the_steps(stm32, plant_env):
+    """300 lock-step HIL steps with a PING written in the same burst as every SENSOR frame (the host does not
+    wait between them): every step is answered by its ACTION and every PING by a STATUS, and both decoders
+    count 0 dropped frames. (QEMU's USART has no byte timing, so this shows the frame handling with commands
+    interleaved with steps, not the interrupt priority that keeps a real UART's byte from being overwritten.)"""
+    link = stm32.link
+    session = HilSession(link, stm32.ready, plant_env, seed=0)  # RESET, MODE HIL, TELEMETRY 1
+    assert link.command(Command.ARM).accepted
+    state = torch.tensor([0.0, torch.pi, 0.0, 0.0, 0.0])
+    ping = encode_frame(CommandMessage(int(Command.PING), 0))
+    statuses, actions = [], []
+    for step in range(300):
+        arm, pendulum = session.counts(state)
+        link.write_raw(encode_frame(Sensor(step, arm, pendulum)) + ping)
+        while len(actions) <= step or len(statuses) <= step:
+            message = link.receive(10.0)
+            assert message is not None, f"step {step}: a reply is missing"
+            if isinstance(message, Action):
+                actions.append(message)
+            elif isinstance(message, Status):
+                statuses.append(message)
+        state = plant_env.simulator.step(state, torch.tensor(actions[-1].voltage), plant_env.coefficients)
+    assert [action.step for action in actions] == list(range(300))
+    assert all(status.state == State.RUN for status in statuses)
+    final = link.command(Command.DISARM)
+    assert final.frames_ok >= 600 + 4
+    assert (final.crc_errors, final.truncated, final.oversized, final.unknown) == (0, 0, 0, 0)
+    assert link.counters.dropped == 0
