@@ -13,10 +13,13 @@ seed's stopping rule reads.
 
 from __future__ import annotations
 
+import importlib.metadata
 import inspect
 import math
+import platform
 import shutil
 import signal
+import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -37,6 +40,7 @@ from tqdm import tqdm
 
 from rip_torchrl.config import CONFIG_DIR, ConfigError, build_dataclass
 from rip_torchrl.envs.factory import make_base_env, make_env
+from rip_torchrl.evaluation.files import write_json
 from rip_torchrl.plant.params import PlantConfigError
 from rip_torchrl.rl import checkpoint, fine_tune
 from rip_torchrl.rl.agents import (
@@ -74,6 +78,7 @@ LAST_CHECKPOINT = "last.pt"
 BEST_CHECKPOINT = "best.pt"
 FINAL_ACTOR = "actor.pt"
 FINAL_AGENT = "agent.pt"  # last.pt without the replay buffer: small enough to ship, what init_from starts from
+SUMMARY = "summary.json"  # why and where the run stopped, in how long, with which versions
 # conf/config.yaml's hydra.output_subdir: no .hydra/ for a resumed run, whose run dir already has its own.
 OmegaConf.register_new_resolver("hydra_subdir_unless_resume", lambda resume: None if resume else ".hydra", replace=True)
 
@@ -431,8 +436,31 @@ def _train(cfg: DictConfig, run_dir: Path) -> str:
     signal.signal(signal.SIGINT, previous_handler)
     checkpoint.atomic_save(actor_state(), run_dir / FINAL_ACTOR)
     checkpoint.atomic_save(agent_state(), run_dir / FINAL_AGENT)
+    write_json(run_dir / SUMMARY, run_summary(reason, progress))
     print(f"stopped: {reason} after {progress.frames} frames, {progress.episodes} episodes; run dir {run_dir}")
     return reason
+
+
+def run_summary(reason: str, progress: Progress) -> dict:
+    """`summary.json`: the stop reason and counters, the wall time, the best evaluation, versions, commit."""
+    source = Path(__file__).resolve().parent
+    git = subprocess.run(["git", "-C", str(source), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    return {
+        "stop_reason": reason,
+        "frames": progress.frames,
+        "episodes": progress.episodes,
+        "updates": progress.updates,
+        "minutes": progress.elapsed_s / 60.0,
+        "best_eval_return": progress.best_eval_return,
+        "last_eval_success": progress.last_eval_success,
+        "versions": {
+            "python": platform.python_version(),
+            "torch": torch.__version__,
+            "torchrl": importlib.metadata.version("torchrl"),
+            "tensordict": importlib.metadata.version("tensordict"),
+        },
+        "commit": git.stdout.strip() if git.returncode == 0 else None,
+    }
 
 
 def make_update(loss, actor_optimizer, critic_optimizer, critic_keys: tuple[str, ...], grad_clip: float,

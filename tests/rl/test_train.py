@@ -1,6 +1,7 @@
 """`rip-train` through its real CLI: smoke runs, config errors, checkpoints, kill-and-resume, SIGINT, determinism."""
 
 import csv
+import json
 import signal
 import subprocess
 import sys
@@ -49,6 +50,9 @@ def test_smoke_training_through_the_cli(tmp_path, algo):
     assert "stopped: reached max_frames = 384" in result.stdout
     for name in ("last.pt", "best.pt", "actor.pt", "agent.pt", ".hydra/config.yaml"):
         assert (tmp_path / name).is_file(), name
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["stop_reason"] == "reached max_frames = 384" and summary["frames"] == 384
+    assert summary["versions"]["torchrl"] and summary["minutes"] > 0
     losses = list((tmp_path / "logs" / "scalars" / "train").glob("loss_*.csv"))
     assert losses, "no loss logged"
     values = [float(row[1]) for path in losses for row in csv.reader(path.open())]
