@@ -265,7 +265,7 @@ def _train(cfg: DictConfig, run_dir: Path) -> str:
     if initial is not None:
         saved_average = initial.state["actor"]
         if initial.full:
-            fine_tune.load_into(loss, initial.state["loss"], "agent", initial.path)
+            fine_tune.load_into(loss, fine_tune.from_averaged_actor(initial.state), "agent", initial.path)
             actor_optimizer.load_state_dict(initial.state["actor_optimizer"])
             critic_optimizer.load_state_dict(initial.state["critic_optimizer"])
             if cfg.get("init_from_replay_buffer"):

@@ -1,10 +1,11 @@
 """Starting a run from a trained agent (`rip-train init_from=<run dir | .pt>`): fine-tuning on another plant.
 
 A full training checkpoint (`last.pt`, or `agent.pt`: the same without the replay buffer, written when a
-run ends) brings the actor, the critics, their targets, both optimizers and the averaged actor (and, from
-`last.pt` on request, the replay buffer); an actor file (`best.pt`, `actor.pt`) brings the actor alone,
-and the critics start fresh. The new run has its own directory, counters and schedule; its
-config records `init_from`, and `rip-export` copies that config into the export.
+run ends) brings the critics, their targets, both optimizers and the averaged actor, which the new run's
+actor and target actor start from too (and, from `last.pt` on request, the replay buffer); an actor file
+(`best.pt`, `actor.pt`) brings the actor alone, and the critics start fresh. The new run has its own
+directory, counters and schedule; its config records `init_from`, and `rip-export` copies that config
+into the export.
 """
 
 from __future__ import annotations
@@ -46,6 +47,18 @@ def load_initial_agent(init_from: str) -> InitialAgent:
     if "loss" not in state and "actor" not in state:
         raise CheckpointError(f"init_from = {path}: holds neither an agent ('loss') nor an actor ('actor')")
     return InitialAgent(path, state)
+
+
+def from_averaged_actor(state: dict[str, Any]) -> dict[str, Any]:
+    """The loss state of a whole agent with its trained actor and target actor replaced by the averaged
+    actor: the one that was evaluated, saved and exported, and that a fine-tune should start from (the
+    trained actor of a late checkpoint can be far worse than its average)."""
+    loss = dict(state["loss"])
+    for key, value in state["actor"].items():
+        for prefix in ("actor_network_params.", "target_actor_network_params."):
+            if prefix + key in loss:
+                loss[prefix + key] = value
+    return loss
 
 
 def load_into(module: nn.Module, state: dict[str, Any], what: str, path: Path) -> None:

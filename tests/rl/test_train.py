@@ -267,8 +267,12 @@ def test_init_from_a_run_starts_a_new_run_from_every_piece_of_its_agent(tmp_path
     result = _run(tuned, f"init_from={source}", *no_updates)
     assert result.returncode == 0, result.stderr[-3000:]
     before, after = checkpoint.load(source / "last.pt"), checkpoint.load(tuned / "last.pt")
-    for key, value in before["loss"].items():  # actor, both critics, their targets
-        assert torch.equal(after["loss"][key], value), key
+    for key, value in before["loss"].items():  # both critics and their targets as trained
+        if "actor_network_params." not in key:
+            assert torch.equal(after["loss"][key], value), key
+    for key, value in before["actor"].items():  # the actor and its target start from the averaged actor
+        assert torch.equal(after["loss"][f"actor_network_params.{key}"], value), key
+        assert torch.equal(after["loss"][f"target_actor_network_params.{key}"], value), key
     assert all(torch.equal(after["actor"][key], value) for key, value in before["actor"].items()), "averaged actor"
     assert after["actor_optimizer"]["state"][0]["step"] == before["actor_optimizer"]["state"][0]["step"]
     assert after["progress"]["frames"] == 32, "a new run: its own counters"
