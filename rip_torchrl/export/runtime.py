@@ -115,7 +115,9 @@ class CActor:
         else:
             # Build under a private name, then rename: concurrent users never load a half-written library.
             partial = cache / f".{self.library_path.name}.{os.getpid()}.tmp"
-            build_shared_library(self.path, partial)
+            # Against the header's prototype: a rip_policy_act of another signature (which ctypes would call
+            # with the wrong ABI) fails to build.
+            build_shared_library(self.path, partial, prototypes=header)
             os.replace(partial, self.library_path)
         self._library = ctypes.CDLL(str(self.library_path))
         self._act = self._library.rip_policy_act

@@ -34,10 +34,12 @@ def run_compiler(command: Sequence[str], source: Path) -> None:
         raise ToolchainError(f"{source}: {' '.join(command)} failed:\n{result.stderr.strip()}")
 
 
-def build_shared_library(source: Path, output: Path, compiler: str = "gcc") -> None:
-    """`source` (with its directory on the include path) -> a shared library, warnings as errors."""
+def build_shared_library(source: Path, output: Path, compiler: str = "gcc", prototypes: Path | None = None) -> None:
+    """`source` (with its directory on the include path) -> a shared library, warnings as errors. With
+    `prototypes` (a header) included ahead of the source, a definition of another signature fails to compile."""
     source = Path(source)
-    command = [find_tool(compiler), *HOST_FLAGS, f"-I{source.parent}", str(source), "-o", str(output), "-lm"]
+    forced = ["-include", str(prototypes)] if prototypes is not None else []
+    command = [find_tool(compiler), *HOST_FLAGS, f"-I{source.parent}", *forced, str(source), "-o", str(output), "-lm"]
     run_compiler(command, source)
 
 

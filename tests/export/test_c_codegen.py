@@ -2,6 +2,7 @@
 
 import os
 import re
+import shutil
 import stat
 import tempfile
 
@@ -121,3 +122,13 @@ def test_compiled_policies_load_only_from_a_private_cache(tmp_path, exported, mo
     os.chown(actor.library_path, 65534, 65534)
     with pytest.raises(PermissionError, match=f"{actor.library_path}: owned by uid 65534"):
         CActor(exported / FLOAT_SOURCE_NAME)
+
+
+def test_a_c_policy_of_another_signature_fails_to_build_instead_of_being_called(tmp_path, exported):
+    """Every C policy is compiled with the header's `float rip_policy_act(const float obs[7])` included ahead of
+    it: a file defining `int rip_policy_act(int)` (which ctypes would call with the wrong ABI) is refused."""
+    shutil.copy(exported / HEADER_NAME, tmp_path / HEADER_NAME)
+    source = tmp_path / "foreign.c"
+    source.write_text("int rip_policy_act(int x) { return x + 1; }\n")
+    with pytest.raises(ToolchainError, match=r"conflicting types for .rip_policy_act"):
+        CActor(source, cache_dir=tmp_path / "cache")
