@@ -217,7 +217,7 @@ def check_config(cfg: DictConfig) -> None:
     Settings.from_config(cfg)
     make_base_env(cfg)
     if cfg.get("init_from") and not cfg.get("resume"):
-        fine_tune.load_initial_agent(cfg.init_from)
+        fine_tune.initial_agent_file(cfg.init_from)  # read once, in _train
 
 
 def remove_unused_run_directory(cfg: DictConfig) -> None:

@@ -54,15 +54,21 @@ def _os_error(error: BaseException) -> OSError | None:
     return None
 
 
+def require_file(path: Path) -> Path:
+    """`path`, or CheckpointError if there is no such file."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such checkpoint file")
+    return path
+
+
 def load(path: Path) -> dict[str, Any]:
     """A checkpoint dict, with an error naming the file if it is missing or unreadable.
 
     Read with `weights_only=True`: tensors, numbers, strings and containers only. A file whose pickle asks
     for anything else (a function to call, a class to build) is refused before any of it runs, so a `.pt`
     from elsewhere cannot execute code here."""
-    path = Path(path)
-    if not path.is_file():
-        raise CheckpointError(f"{path}: no such checkpoint file")
+    path = require_file(path)
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as error:

@@ -34,15 +34,22 @@ class InitialAgent:
         return "loss" in self.state
 
 
-def load_initial_agent(init_from: str) -> InitialAgent:
-    """The agent in `init_from`: a run directory (its first of `RUN_FILES`) or a checkpoint file."""
+def initial_agent_file(init_from: str) -> Path:
+    """The checkpoint file `init_from` names: a run directory's first of `RUN_FILES`, or the file itself
+    (checked without reading it, before a run directory is used)."""
     path = Path(init_from)
     if path.is_dir():
         found = [path / name for name in RUN_FILES if (path / name).is_file()]
         if not found:
             raise CheckpointError(f"init_from = {init_from}: a directory without {', '.join(RUN_FILES)} "
                                   "(not a rip-train run directory)")  # fmt: skip
-        path = found[0]
+        return found[0]
+    return checkpoint.require_file(path)
+
+
+def load_initial_agent(init_from: str) -> InitialAgent:
+    """The agent in `init_from` (`initial_agent_file`)."""
+    path = initial_agent_file(init_from)
     state = checkpoint.load(path)
     if "loss" not in state and "actor" not in state:
         raise CheckpointError(f"init_from = {path}: holds neither an agent ('loss') nor an actor ('actor')")

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import hydra
@@ -82,8 +82,7 @@ def identify(cfg: DictConfig, out: Path) -> Path:
     fit_parts, held_parts = data.split(parts, settings.holdout_fraction)
     windows = data.windows(fit_parts, settings.window_steps)
     model = PlantModel(prior, settings.free, first.period_s, settings.substeps, settings.motor_model)
-    fit_settings = FitSettings(settings.prior_std, settings.max_relative_std, settings.max_iterations,
-                               settings.fix_order, settings.jacobian)  # fmt: skip
+    fit_settings = FitSettings(**{field.name: getattr(settings, field.name) for field in fields(FitSettings)})
     result = fit(model, windows, first.resolution, first.period_s, fit_settings)
     held = data.windows(held_parts, settings.prediction_steps)
     prediction = None

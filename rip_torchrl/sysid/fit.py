@@ -4,7 +4,8 @@ Every window of W steps is simulated from its own initial state (multiple shooti
 to the measured ones, the velocities and the current free), with the plant's free log-scales shared
 by all windows. The residuals are the predicted minus the measured angles in units of the encoder's
 quantization noise (one count / sqrt(12)), plus a weak prior pulling each log-scale to 0. The fit
-is Levenberg-Marquardt on the exact Jacobian (forward-mode autograd through the simulator).
+is Levenberg-Marquardt on the Jacobian through the simulator (central differences by default, or
+forward-mode autograd: `_Problem.jacobian`).
 
 The measured angles are the encoder counts, and the voltages are what the firmware commanded, so the
 velocity filter of the firmware does not enter this fit: it only shaped which voltages were sent.
@@ -138,14 +139,12 @@ class _Problem:
                                              tangents_state.contiguous())  # fmt: skip
                 data, _ = self._window_residuals(self.fixed + scale @ self.embed.T, state)
                 derivatives = forward_ad.unpack_dual(data).tangent  # [directions, windows, W, 2]
-        elif method == "finite_difference":
+        else:  # finite_difference (FitSettings admits no other)
             step = 1e-6
             scale = active_scale + step * torch.cat((tangents_scale, -tangents_scale))
             state = states + step * torch.cat((tangents_state, -tangents_state))
             data, _ = self._window_residuals(self.fixed + scale @ self.embed.T, state)
             derivatives = (data[:directions] - data[directions:]) / (2.0 * step)
-        else:
-            raise SysidError(f"jacobian = {method!r}: expected 'finite_difference' or 'autograd'")
         rows = derivatives.shape[2] * 2
         by_scale = derivatives[:n].reshape(n, windows * rows).T
         own = derivatives[n:].permute(1, 2, 3, 0).reshape(windows, rows, d)  # window i's rows vs its state
@@ -263,7 +262,7 @@ def fit(model: PlantModel, windows: Windows, resolution: float, period: float, s
         log_scale=log_scale.detach(),
         identified=tuple(model.free[index] for index in active),
         kept_prior=kept,
-        relative_std={key: value for key, value in std.items() if key not in kept},
+        relative_std={key: value for key, value in std.items() if key not in kept},  # the last fixed one out
         undetermined=undetermined,
         rms_counts=rms,
         iterations=total_iterations,
