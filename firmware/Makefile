@@ -8,6 +8,10 @@
 #   ARM_ENCODER_SIGN=-1      stm32f4: count the arm encoder the other way (a reversed channel; docs/hardware.md)
 #   PENDULUM_ENCODER_SIGN=-1 stm32f4: the same for the pendulum encoder
 PYTHON ?= ../.venv/bin/python
+# The generators and the configs they read, watched for changes (rip_torchrl.resources passes both for an
+# installed package, whose firmware/ is not beside them).
+PACKAGE_DIR ?= ../rip_torchrl
+CONFIG_DIR ?= ../conf
 PRECISION ?= f32
 CONFIG ?=
 REFERENCE_DIR := ../export/reference
@@ -84,13 +88,13 @@ plugin: $(BUILD)/insn_count.so
 check: host-test qemu-test
 
 # The plant and sensor constants (from the config) and the protocol table (rip_torchrl/interface), together.
-$(GENERATED_HEADERS) &: ../rip_torchrl/hil/constants.py $(wildcard ../rip_torchrl/interface/*.py) \
-		$(wildcard ../conf/plant/*.yaml) $(wildcard ../conf/env/*.yaml)
+$(GENERATED_HEADERS) &: $(PACKAGE_DIR)/hil/constants.py $(wildcard $(PACKAGE_DIR)/interface/*.py) \
+		$(wildcard $(CONFIG_DIR)/plant/*.yaml) $(wildcard $(CONFIG_DIR)/env/*.yaml)
 	$(PYTHON) -m rip_torchrl.hil.constants --out $(CONSTANTS) --messages-out $(MESSAGES) $(CONFIG)
 
 # Regenerated when rip-export's generator changes, so the sources always match its current format.
 $(BUILD)/random_policy/rip_policy.h $(BUILD)/random_policy/rip_policy_f32.c $(BUILD)/random_policy/rip_policy_q8.c &: \
-		$(wildcard ../rip_torchrl/export/*.py) ../rip_torchrl/hil/policy_sources.py
+		$(wildcard $(PACKAGE_DIR)/export/*.py) $(PACKAGE_DIR)/hil/policy_sources.py
 	$(PYTHON) -m rip_torchrl.hil.policy_sources --out $(BUILD)/random_policy
 
 # The policy files must be the ones the export's manifest.json lists (never a mixed or edited set).

@@ -9,10 +9,17 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-FIRMWARE_DIR = Path(__file__).resolve().parents[2] / "firmware"
+from rip_torchrl.resources import (
+    CONFIG_DIR,
+    FIRMWARE_BUILD_DIR,
+    FIRMWARE_DIR,
+    IS_CHECKOUT,
+    PACKAGE_DIR,
+    REFERENCE_POLICY_DIR,
+)
+
 TARGETS = ("qemu", "stm32f4")
 PRECISIONS = ("f32", "q8")
-REFERENCE_POLICY_DIR = FIRMWARE_DIR.parent / "export" / "reference"
 
 
 class BuildError(RuntimeError):
@@ -34,6 +41,8 @@ def make_command(
         raise BuildError(f"precision = {precision!r}: expected one of {', '.join(PRECISIONS)}")
     command = ["make", "--no-print-directory", "-C", str(FIRMWARE_DIR), f"PRECISION={precision}"]
     command.append(f"PYTHON={sys.executable}")
+    if not IS_CHECKOUT:  # an installed package: its firmware/ is a copy apart from the code, built in a cache
+        command += [f"BUILD={FIRMWARE_BUILD_DIR}", f"PACKAGE_DIR={PACKAGE_DIR}", f"CONFIG_DIR={CONFIG_DIR}"]
     if policy_dir is not None:
         if any(character.isspace() for character in str(Path(policy_dir).resolve())):
             raise BuildError(f"policy_dir = {policy_dir}: make cannot build from a path with spaces; copy the "
@@ -52,7 +61,7 @@ def make_command(
 def image_path(target: str, precision: str = "f32", suffix: str = ".elf") -> Path:
     if target not in TARGETS:
         raise BuildError(f"target = {target!r}: expected one of {', '.join(TARGETS)}")
-    return FIRMWARE_DIR / "build" / f"{target}-{precision}" / f"firmware{suffix}"
+    return FIRMWARE_BUILD_DIR / f"{target}-{precision}" / f"firmware{suffix}"
 
 
 def run_make(goals: Sequence[str], precision: str = "f32", policy_dir: Path | None = None,
@@ -77,7 +86,7 @@ def build_image(target: str, precision: str = "f32", policy_dir: Path | None = N
 
 def default_policy_dir() -> Path:
     """Where a build without POLICY_DIR takes the policy from: the shipped reference when it is there,
-    else the random-actor export under firmware/build (what firmware/Makefile does)."""
+    else the random-actor export in the build directory (what firmware/Makefile does)."""
     if (REFERENCE_POLICY_DIR / "rip_policy.h").is_file():
         return REFERENCE_POLICY_DIR
-    return FIRMWARE_DIR / "build" / "random_policy"
+    return FIRMWARE_BUILD_DIR / "random_policy"

@@ -15,11 +15,11 @@ from pathlib import Path
 import torch
 
 from rip_torchrl.envs.rotary_pendulum import RotaryPendulumEnv
-from rip_torchrl.hil.build import FIRMWARE_DIR, run_make
+from rip_torchrl.hil.build import FIRMWARE_BUILD_DIR, run_make
 from rip_torchrl.hil.loop import HilSession
 from rip_torchrl.hil.qemu import QemuFirmware, instruction_counter_args, read_instruction_counts
 
-PLUGIN = FIRMWARE_DIR / "build" / "insn_count.so"
+PLUGIN = FIRMWARE_BUILD_DIR / "insn_count.so"
 
 
 @dataclass(frozen=True)

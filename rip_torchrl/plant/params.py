@@ -16,7 +16,7 @@ from typing import Any
 
 import yaml
 
-PLANT_CONFIG_DIR = Path(__file__).resolve().parents[2] / "conf" / "plant"
+from rip_torchrl.resources import PLANT_CONFIG_DIR
 
 
 class PlantConfigError(ValueError):

@@ -5,7 +5,6 @@
 
 import json
 import re
-from pathlib import Path
 
 import pytest
 
@@ -15,8 +14,9 @@ from rip_torchrl.evaluation.policies import ArrayPolicy
 from rip_torchrl.export.rollouts import closed_loop_summary
 from rip_torchrl.export.runtime import CActor, OnnxActor
 from rip_torchrl.plant.params import load_plant
+from rip_torchrl.resources import REFERENCE_POLICY_DIR
 
-REFERENCE = Path(__file__).resolve().parents[2] / "export" / "reference"
+REFERENCE = REFERENCE_POLICY_DIR
 REALISTIC_SUCCESS_FLOOR = 0.85  # measured on these 20 resets (onnx and q8) when the reference was shipped; goal 0.99
 SHIPPED = ("actor.onnx", "rip_policy.h", "rip_policy_f32.c", "rip_policy_q8.c", "manifest.json")
 

@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rip_torchrl.hil.build import FIRMWARE_DIR, PRECISIONS, default_policy_dir, run_make
+from rip_torchrl.hil.build import PRECISIONS, default_policy_dir, run_make
 from rip_torchrl.hil.qemu import MACHINES, QEMU_BINARY
+from rip_torchrl.resources import FIRMWARE_BUILD_DIR
 
 SEMIHOSTING = [QEMU_BINARY, "-machine", MACHINES["qemu"][0], "-nographic", "-monitor", "none", "-serial", "null",
                "-semihosting-config", "enable=on,target=native"]  # fmt: skip
@@ -30,7 +31,7 @@ def policy_dir(firmware_builds) -> Path:
 
 
 def build_dir(target: str, precision: str) -> Path:
-    return FIRMWARE_DIR / "build" / f"{target}-{precision}"
+    return FIRMWARE_BUILD_DIR / f"{target}-{precision}"
 
 
 def run_harness(target: str, precision: str, mode: int, vectors: np.ndarray, workdir: Path) -> bytes:

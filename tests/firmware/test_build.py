@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 
 from rip_torchrl.config import ConfigError
-from rip_torchrl.hil.build import FIRMWARE_DIR, REFERENCE_POLICY_DIR, image_path, make_command
+from rip_torchrl.hil.build import image_path, make_command
 from rip_torchrl.hil.constants import FirmwareConstants, firmware_config
 from rip_torchrl.plant.params import load_plant
+from rip_torchrl.resources import FIRMWARE_DIR, REFERENCE_POLICY_DIR
 
 SIZE_LINE = re.compile(r"build/(\S+)-(f32|q8)/firmware\.elf: flash (\d+) B \(budget (\d+)\), RAM (\d+) B")
 FLASH_BUDGET, RAM_BUDGET = 32 * 1024, 8 * 1024

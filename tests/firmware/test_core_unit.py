@@ -8,7 +8,7 @@ import subprocess
 
 import pytest
 
-from rip_torchrl.hil.build import FIRMWARE_DIR
+from rip_torchrl.resources import FIRMWARE_BUILD_DIR
 from tests.firmware.conftest import HARNESS_TIMEOUT, SEMIHOSTING, build_dir
 
 SUMMARY = re.compile(r"core unit tests: (\d+) checks, (\d+) failures")
@@ -36,7 +36,7 @@ def test_qemu_clock_is_monotonic(firmware_builds):
 
     A control step measures itself with it: a clock that stepped back 1 ms at a wrap (as the one built
     on SysTick's counter did under QEMU) made a straddling step look 4295 s long and latch DEADLINE."""
-    image = FIRMWARE_DIR / "build" / "qemu-clock" / "test_qemu_clock.elf"
+    image = FIRMWARE_BUILD_DIR / "qemu-clock" / "test_qemu_clock.elf"
     command = [*SEMIHOSTING, "-icount", "shift=0", "-kernel", str(image)]
     result = subprocess.run(command, capture_output=True, text=True, timeout=HARNESS_TIMEOUT)
     print(result.stdout.strip())

@@ -20,7 +20,7 @@ import time
 import pytest
 import torch
 
-from rip_torchrl.hil.build import REFERENCE_POLICY_DIR, build_image
+from rip_torchrl.hil.build import build_image
 from rip_torchrl.hil.cli import main, run_fault_demo, seeded_resets
 from rip_torchrl.hil.link import SerialLink
 from rip_torchrl.hil.loop import HilSession
@@ -40,6 +40,7 @@ from rip_torchrl.hil.protocol import (
     encode_frame,
 )
 from rip_torchrl.hil.qemu import QemuFirmware, free_tcp_port, qemu_command, symbol_addresses
+from rip_torchrl.resources import REFERENCE_POLICY_DIR
 from tests.hil.gdb_remote import GdbRemote
 
 NVIC_IPR = 0xE000E400

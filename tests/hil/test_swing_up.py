@@ -11,10 +11,11 @@ from rip_torchrl.envs.factory import make_env
 from rip_torchrl.evaluation.policies import ArrayPolicy
 from rip_torchrl.evaluation.rollout import run_episodes
 from rip_torchrl.export.runtime import CActor
-from rip_torchrl.hil.build import REFERENCE_POLICY_DIR, build_image, default_policy_dir
+from rip_torchrl.hil.build import build_image, default_policy_dir
 from rip_torchrl.hil.cli import seeded_resets
 from rip_torchrl.hil.loop import HilSession, trajectories
 from rip_torchrl.hil.qemu import QemuFirmware
+from rip_torchrl.resources import REFERENCE_POLICY_DIR
 
 SEED = 0
 

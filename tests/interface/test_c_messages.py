@@ -12,17 +12,17 @@ from pathlib import Path
 
 import pytest
 
-from rip_torchrl.hil.build import FIRMWARE_DIR
 from rip_torchrl.hil.constants import FirmwareConstants, firmware_config
 from rip_torchrl.hil.protocol import message_class
 from rip_torchrl.interface.c_messages import header
 from rip_torchrl.interface.messages import MESSAGES, Field, MessageSpec
 from rip_torchrl.interface.observation import OBSERVATION_KEYS
+from rip_torchrl.resources import FIRMWARE_DIR, REFERENCE_POLICY_DIR
 
 CC = shutil.which("cc")
 pytestmark = pytest.mark.skipif(CC is None, reason="no host C compiler")
 CORE = FIRMWARE_DIR / "core"
-REFERENCE_POLICY = FIRMWARE_DIR.parent / "export" / "reference"
+REFERENCE_POLICY = REFERENCE_POLICY_DIR
 
 
 def sample_values(spec: MessageSpec) -> tuple:
