@@ -9,7 +9,7 @@ defaults:
   - replay_buffer: default
   - optim: default
   - logger: csv
-  - override hydra/launcher: joblib   # `rip-train -m seed=0,1,2` runs the seeds in parallel processes
+  - override hydra/launcher: two_cores   # joblib, 2 jobs: `rip-train -m seed=0,1,2` runs seeds in parallel
   - _self_
 
 seed: 0
@@ -35,8 +35,6 @@ hydra:
   # A resumed run writes no .hydra/: with hydra.run.dir set to the run it resumes, Hydra would overwrite
   # that run's saved config (which the resume and rip-eval read) with the resuming command's.
   output_subdir: ${hydra_subdir_unless_resume:${resume}}
-  launcher:
-    n_jobs: 2              # this machine's cores; one torch thread per job
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:

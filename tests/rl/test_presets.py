@@ -4,8 +4,9 @@ trained and judged under (`env=default` ideal, `env=sim2real` realistic, `env=st
 from __future__ import annotations
 
 import pytest
+from hydra import compose, initialize_config_dir
 
-from rip_torchrl.config import compose_config
+from rip_torchrl.config import CONFIG_DIR, compose_config
 from rip_torchrl.envs.factory import make_base_env
 from rip_torchrl.rl.settings import Settings
 
@@ -39,3 +40,15 @@ def test_stress_and_ideal_presets(preset, delay, ranges):
     env = make_base_env(compose_config([f"env={preset}"]))
     assert env.action_delay == delay and env.randomization.relative_range == ranges
     assert env.sensors.ideal == (preset == "default") and not env.has_latency
+
+
+@pytest.mark.parametrize(
+    ("override", "launcher", "n_jobs"),
+    [((), "joblib_launcher.JoblibLauncher", 2), (("hydra/launcher=basic",), "basic_launcher.BasicLauncher", None)],
+)
+def test_a_sweep_runs_two_jobs_by_default_and_another_launcher_replaces_the_joblib_settings(override, launcher, n_jobs):
+    # rip-train -m hydra/launcher=submitit_slurm once failed on "Key 'n_jobs' not in ..." from config.yaml
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=list(override), return_hydra_config=True)
+    assert cfg.hydra.launcher._target_.endswith(launcher)
+    assert cfg.hydra.launcher.get("n_jobs") == n_jobs
