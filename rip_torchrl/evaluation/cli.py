@@ -33,6 +33,7 @@ from rip_torchrl.evaluation.recording import Recording, RecordingError
 from rip_torchrl.evaluation.report import format_table, metrics_payload
 from rip_torchrl.evaluation.rollout import Trajectories, run_episodes
 from rip_torchrl.plant.params import PlantConfigError, PlantParams
+from rip_torchrl.rl.run_directory import adopt_the_trained_plant
 
 
 @dataclass(frozen=True)
@@ -171,6 +172,10 @@ def _plot(
 @hydra.main(config_path=str(CONFIG_DIR), config_name="eval", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     try:
+        if cfg.get("policy") == "checkpoint" and cfg.get("path") is not None:
+            note = adopt_the_trained_plant(cfg, Path(cfg.path), HydraConfig.get().overrides.task)
+            if note:
+                print(f"rip-eval: {note}", flush=True)
         evaluate(cfg, Path(HydraConfig.get().runtime.output_dir))
     except (PolicyError, ConfigError, PlantConfigError, plots.PlotError, RecordingError) as error:
         raise SystemExit(f"rip-eval: error: {error}") from None

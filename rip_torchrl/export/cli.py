@@ -24,6 +24,7 @@ import hydra
 import numpy as np
 import onnx
 import torch
+from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
 from rip_torchrl.config import CONFIG_DIR, ConfigError, build_dataclass, to_mapping
@@ -40,6 +41,7 @@ from rip_torchrl.export.toolchain import ToolchainError, cortex_m4_footprint
 from rip_torchrl.interface.manifest import MANIFEST_NAME, sha256_of
 from rip_torchrl.interface.observation import OBSERVATION_KEYS
 from rip_torchrl.plant.params import PlantConfigError
+from rip_torchrl.rl.run_directory import adopt_the_trained_plant
 
 FLOAT_ONNX_NAME = "actor.onnx"
 QDQ_ONNX_NAME = "actor_int8_qdq.onnx"
@@ -406,6 +408,10 @@ def _write_export_set(
 @hydra.main(config_path=str(CONFIG_DIR), config_name="export", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     try:
+        if cfg.get("checkpoint") is not None:
+            note = adopt_the_trained_plant(cfg, Path(cfg.checkpoint), HydraConfig.get().overrides.task)
+            if note:
+                print(f"rip-export: {note}", flush=True)
         run_export(cfg)
     except (
         PolicyError,

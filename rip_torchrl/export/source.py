@@ -12,12 +12,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 from torch import nn
 from torchrl.envs import TransformedEnv
 
 from rip_torchrl.evaluation.policies import ActorPolicy, PolicyError, checkpoint_file, load_checkpoint_actor
 from rip_torchrl.interface.manifest import sha256_of
+from rip_torchrl.rl.run_directory import saved_run_config
 
 
 @dataclass(frozen=True)
@@ -57,14 +58,14 @@ def load_actor_source(path: str | Path, env: TransformedEnv) -> ActorSource:
     for index, layer in enumerate(layers):
         if not (np.isfinite(layer.weight).all() and np.isfinite(layer.bias).all()):
             raise PolicyError(f"{file}: layer {index} of the actor holds NaN or inf")
-    saved_config = file.parent / ".hydra" / "config.yaml"
+    saved = saved_run_config(file)
     return ActorSource(
         policy=policy,
         network=network,
         layers=layers,
         checkpoint_path=file,
         checkpoint_sha256=sha256_of(file),
-        run_config=OmegaConf.load(saved_config) if saved_config.is_file() else None,  # type: ignore[arg-type]
+        run_config=None if saved is None else saved[0],
     )
 
 

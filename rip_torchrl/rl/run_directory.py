@@ -122,3 +122,26 @@ def _step(line: str) -> float:
         return float(line.split(",", 1)[0])
     except ValueError:
         return -1.0  # a header row stays
+
+
+def saved_run_config(path: Path) -> tuple[DictConfig, Path] | None:
+    """The `.hydra/config.yaml` of the run a checkpoint file or run directory belongs to, and its path."""
+    run_dir = path if path.is_dir() else path.parent
+    saved = run_dir / ".hydra" / "config.yaml"
+    return (OmegaConf.load(saved), saved) if saved.is_file() else None  # type: ignore[return-value]
+
+
+def adopt_the_trained_plant(cfg: DictConfig, checkpoint: Path, overrides: Sequence[str]) -> str | None:
+    """Set `cfg.plant` to the plant the run at `checkpoint` was trained on, unless `overrides` (the command
+    line's) choose a plant themselves; a note for the user when it changed, else None. A run records its
+    plant's values, so a run on `plant=qube_servo2` is evaluated and exported on it without repeating it."""
+    if any(override.lstrip("+~").startswith(("plant=", "plant.")) for override in overrides):
+        return None
+    saved = saved_run_config(checkpoint)
+    if saved is None or "plant" not in saved[0]:
+        return None
+    run_config, saved_path = saved
+    if OmegaConf.to_container(run_config.plant) == OmegaConf.to_container(cfg.plant, resolve=True):
+        return None
+    cfg.plant = run_config.plant
+    return f"plant {run_config.plant.get('name', '?')!r}: the one the run trained on ({saved_path})"

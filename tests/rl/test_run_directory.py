@@ -11,7 +11,14 @@ import sys
 import pytest
 from omegaconf import OmegaConf
 
-from rip_torchrl.rl.run_directory import RunDirectoryError, RunLock, check_resume_overrides, truncate_csv_logs
+from rip_torchrl.config import compose_config
+from rip_torchrl.rl.run_directory import (
+    RunDirectoryError,
+    RunLock,
+    adopt_the_trained_plant,
+    check_resume_overrides,
+    truncate_csv_logs,
+)
 
 
 def test_a_live_owner_keeps_the_directory_and_a_dead_one_does_not(tmp_path):
@@ -58,3 +65,35 @@ def test_a_resume_refuses_overrides_that_change_the_checkpoint(tmp_path, overrid
 def test_a_resume_may_change_length_evaluation_logging_and_exploration_and_repeat_its_own_values(tmp_path):
     repeated = ["algo=td3", "plant=seed_rip", "algo.hidden_sizes=[64,64]", "replay_buffer.capacity=10000", "seed=0"]
     check_resume_overrides(tmp_path, ALLOWED + repeated, SAVED, CHOICES)
+
+
+def qube_run(run_dir):
+    (run_dir / ".hydra").mkdir(parents=True)
+    OmegaConf.save(compose_config(["plant=qube_servo2"]), run_dir / ".hydra" / "config.yaml")
+    (run_dir / "best.pt").write_bytes(b"")
+    return run_dir
+
+
+@pytest.mark.parametrize("checkpoint", ["", "best.pt"])
+def test_evaluating_or_exporting_a_run_takes_the_plant_it_trained_on(tmp_path, checkpoint):
+    run = qube_run(tmp_path / "run")
+    cfg = compose_config()  # rip-eval / rip-export's default plant: seed_rip
+    note = adopt_the_trained_plant(cfg, run / checkpoint, overrides=["policy=checkpoint", f"path={run}"])
+    assert cfg.plant.name == "qube_servo2"
+    assert OmegaConf.to_container(cfg.plant) == OmegaConf.to_container(compose_config(["plant=qube_servo2"]).plant)
+    assert note == f"plant 'qube_servo2': the one the run trained on ({run / '.hydra' / 'config.yaml'})"
+
+
+@pytest.mark.parametrize("override", ["plant=seed_rip", "plant.pendulum.mass=0.06"])
+def test_a_plant_on_the_command_line_is_kept(tmp_path, override):
+    run = qube_run(tmp_path / "run")
+    cfg = compose_config([override])
+    assert adopt_the_trained_plant(cfg, run, overrides=[override]) is None
+    assert cfg.plant.name == "seed_rip"
+
+
+def test_a_checkpoint_outside_a_run_directory_keeps_the_config_plant(tmp_path):
+    (tmp_path / "actor.pt").write_bytes(b"")
+    cfg = compose_config()
+    assert adopt_the_trained_plant(cfg, tmp_path / "actor.pt", overrides=[]) is None
+    assert cfg.plant.name == "seed_rip"
