@@ -221,10 +221,11 @@ def check_config(cfg: DictConfig) -> None:
 
 
 def remove_unused_run_directory(cfg: DictConfig) -> None:
-    """A new run that stopped on its config leaves no directory: Hydra made it, nothing else wrote there."""
-    if cfg.get("resume"):
-        return
+    """A run that stopped on its config leaves no directory: Hydra made it, nothing else wrote there (for a
+    resume, Hydra's directory is the resumed run's, which stays, or one Hydra made beside it)."""
     run_dir = Path(HydraConfig.get().runtime.output_dir)
+    if cfg.get("resume") and run_dir.resolve() == Path(cfg.resume).resolve():
+        return
     if run_dir.is_dir() and {entry.name for entry in run_dir.iterdir()} <= {
         ".hydra",
         f"{HydraConfig.get().job.name}.log",
