@@ -20,7 +20,7 @@ import torch
 
 from rip_torchrl.config import compose_config
 from rip_torchrl.envs.factory import make_env
-from rip_torchrl.evaluation.plots import PendulumDrawing
+from rip_torchrl.envs.rendering import PendulumDrawing
 from rip_torchrl.interface.observation import OBSERVATION_DIM, OBSERVATION_KEYS
 
 
@@ -81,7 +81,7 @@ class SwingUpEnv(gymnasium.Env):
             return None
         if self._drawing is None:
             plant = self._env.base_env.plant
-            self._drawing = PendulumDrawing(plant.arm.length, plant.pendulum.length, size=(6, 3))
+            self._drawing = PendulumDrawing(plant.arm.length, plant.pendulum.length, plant.arm.limit, size=(6, 3))
         theta, phi = (float(value) for value in self._tensordict["state"][:2])
         self._drawing.draw(theta, phi)
         return self._drawing.rgb()

@@ -7,12 +7,11 @@ import csv
 import math
 from pathlib import Path
 
-import numpy as np
 from matplotlib.animation import FuncAnimation, PillowWriter
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from torch import Tensor
 
+from rip_torchrl.envs.rendering import PendulumDrawing
 from rip_torchrl.evaluation.files import atomic_path
 from rip_torchrl.evaluation.metrics import ARM_TRAVEL
 from rip_torchrl.evaluation.rollout import Trajectories
@@ -106,53 +105,13 @@ def plot_trajectories(trajectories: Trajectories, path: Path, highlight: int, ma
     _save(figure, path)
 
 
-class PendulumDrawing:
-    """The arm seen from above and the pendulum seen along the arm, in one figure redrawn per state: the
-    frames of the swing-up GIF and of the gymnasium env's `render()`."""
-
-    def __init__(self, arm_length: float, pendulum_length: float, size: tuple[float, float] = (7, 3.6)) -> None:
-        self.arm_length, self.pendulum_length = arm_length, pendulum_length
-        self.figure = Figure(figsize=size)
-        top, side = self.figure.subplots(1, 2)
-        top.set_title("arm, from above")
-        side.set_title("pendulum, along the arm")
-        for axis, extent in ((top, arm_length), (side, pendulum_length)):
-            axis.set_xlim(-1.2 * extent, 1.2 * extent)
-            axis.set_ylim(-1.2 * extent, 1.2 * extent)
-            axis.set_aspect("equal")
-            axis.set_xticks([])
-            axis.set_yticks([])
-        for bound in (ARM_TRAVEL, -ARM_TRAVEL):
-            top.plot([0, 1.15 * arm_length * math.cos(bound)], [0, 1.15 * arm_length * math.sin(bound)], "k--", lw=0.6)
-        (self.arm_line,) = top.plot([], [], "C0-", lw=4)
-        (self.pendulum_line,) = side.plot([], [], "C3-o", lw=3, markevery=[1])
-        side.plot([0], [0], "ko")
-        self.label = self.figure.text(0.5, 0.02, "", ha="center")
-
-    def draw(self, theta: float, phi: float, text: str = "") -> tuple:
-        """Show the arm at `theta` and the pendulum at `phi` (rad); returns the changed artists."""
-        self.arm_line.set_data([0, self.arm_length * math.cos(theta)], [0, self.arm_length * math.sin(theta)])
-        # phi = 0 upright; +phi tilts the tip toward +theta motion (INTERFACES.md).
-        self.pendulum_line.set_data(
-            [0, self.pendulum_length * math.sin(phi)], [0, self.pendulum_length * math.cos(phi)]
-        )
-        self.label.set_text(text)
-        return self.arm_line, self.pendulum_line, self.label
-
-    def rgb(self) -> np.ndarray:
-        """The figure as an RGB image, uint8 [height, width, 3]."""
-        canvas = FigureCanvasAgg(self.figure)
-        canvas.draw()
-        return np.asarray(canvas.buffer_rgba())[..., :3].copy()
-
-
 def animate_swing_up(
     states: Tensor, period: float, arm_length: float, pendulum_length: float, path: Path, frame_step: int = 10
 ) -> None:
     """GIF of one episode (states [T+1, 5]): the arm seen from above and the pendulum seen along the arm,
     one frame every `frame_step` periods, played in real time."""
     frames = states[::frame_step].to("cpu").double()
-    drawing = PendulumDrawing(arm_length, pendulum_length)
+    drawing = PendulumDrawing(arm_length, pendulum_length, ARM_TRAVEL)
     figure = drawing.figure
 
     def draw(index: int):
