@@ -20,7 +20,7 @@ def machine() -> str:
         ),
         platform.processor(),
     )
-    return f"{torch.get_num_threads()} threads / nproc {subprocess.check_output(['nproc']).decode().strip()}, {model}"
+    return f"{torch.get_num_threads()} threads / nproc {subprocess.check_output(['nproc', '--all']).decode().strip()}, {model}"
 
 
 def today() -> str:
