@@ -20,7 +20,8 @@ def machine() -> str:
         ),
         platform.processor(),
     )
-    return f"{torch.get_num_threads()} threads / nproc {subprocess.check_output(['nproc', '--all']).decode().strip()}, {model}"
+    cores = subprocess.check_output(["nproc", "--all"]).decode().strip()  # plain nproc honours OMP_NUM_THREADS
+    return f"{torch.get_num_threads()} threads / nproc {cores}, {model}"
 
 
 def today() -> str:
