@@ -10,10 +10,11 @@ from typing import Any
 from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig, OmegaConf
 
+from rip_torchrl.errors import RipError
 from rip_torchrl.resources import CONFIG_DIR
 
 
-class ConfigError(ValueError):
+class ConfigError(RipError, ValueError):
     """A config group holds an unknown key or a value of the wrong kind."""
 
 

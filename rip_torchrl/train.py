@@ -40,8 +40,8 @@ from tqdm import tqdm
 
 from rip_torchrl.config import CONFIG_DIR, ConfigError, build_dataclass
 from rip_torchrl.envs.factory import make_base_env, make_env
+from rip_torchrl.errors import RipError
 from rip_torchrl.evaluation.files import write_json
-from rip_torchrl.plant.params import PlantConfigError
 from rip_torchrl.rl import checkpoint, fine_tune
 from rip_torchrl.rl.agents import (
     AlgoConfig,
@@ -539,7 +539,7 @@ def _in_graph_step(optimizer: torch.optim.Optimizer) -> Callable[[], None]:
 def main(cfg: DictConfig) -> None:
     try:
         train(cfg)
-    except (ConfigError, PlantConfigError, RunDirectoryError, checkpoint.CheckpointError) as error:
+    except RipError as error:
         remove_unused_run_directory(cfg)
         raise SystemExit(f"rip-train: error: {error}") from None
 

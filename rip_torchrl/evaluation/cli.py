@@ -23,16 +23,17 @@ from hydra import compose, initialize_config_dir
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from rip_torchrl.config import CONFIG_DIR, ConfigError, build_dataclass
+from rip_torchrl.config import CONFIG_DIR, build_dataclass
 from rip_torchrl.envs.factory import make_env
+from rip_torchrl.errors import RipError
 from rip_torchrl.evaluation import plots, robustness
 from rip_torchrl.evaluation.files import write_json
 from rip_torchrl.evaluation.metrics import aggregate
-from rip_torchrl.evaluation.policies import PolicyError, load_policy
-from rip_torchrl.evaluation.recording import Recording, RecordingError
+from rip_torchrl.evaluation.policies import load_policy
+from rip_torchrl.evaluation.recording import Recording
 from rip_torchrl.evaluation.report import format_table, metrics_payload
 from rip_torchrl.evaluation.rollout import Trajectories, run_episodes
-from rip_torchrl.plant.params import PlantConfigError, PlantParams
+from rip_torchrl.plant.params import PlantParams
 from rip_torchrl.rl.run_directory import adopt_the_trained_plant
 
 
@@ -177,7 +178,7 @@ def main(cfg: DictConfig) -> None:
             if note:
                 print(f"rip-eval: {note}", flush=True)
         evaluate(cfg, Path(HydraConfig.get().runtime.output_dir))
-    except (PolicyError, ConfigError, PlantConfigError, plots.PlotError, RecordingError) as error:
+    except RipError as error:
         raise SystemExit(f"rip-eval: error: {error}") from None
 
 

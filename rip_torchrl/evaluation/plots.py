@@ -12,6 +12,7 @@ from matplotlib.figure import Figure
 from torch import Tensor
 
 from rip_torchrl.envs.rendering import PendulumDrawing
+from rip_torchrl.errors import RipError
 from rip_torchrl.evaluation.files import atomic_path
 from rip_torchrl.evaluation.metrics import ARM_TRAVEL
 from rip_torchrl.evaluation.rollout import Trajectories
@@ -24,7 +25,7 @@ TRAIN_SCALARS = Path("logs") / "scalars" / "train"
 _NO_WINDOW_YET = -1e8
 
 
-class PlotError(ValueError):
+class PlotError(RipError, ValueError):
     """A plot's input (a run directory's logs) is missing or malformed."""
 
 

@@ -31,6 +31,7 @@ from torchrl.envs import ExplorationType, TransformedEnv, set_exploration_type
 
 from rip_torchrl.config import ConfigError, build_dataclass
 from rip_torchrl.control.baseline import EnergySwingUpLQR
+from rip_torchrl.errors import RipError
 from rip_torchrl.interface.observation import OBSERVATION_DIM
 from rip_torchrl.rl import checkpoint
 from rip_torchrl.rl.agents import AlgoConfig, make_actor
@@ -43,7 +44,7 @@ RUNTIME_CLASSES = {"onnx": "OnnxActor", "int8": "Int8Actor", "c": "CActor"}
 _PROBE_BATCH = 3
 
 
-class PolicyError(ValueError):
+class PolicyError(RipError, ValueError):
     """A policy cannot be loaded or does not map observations [N, 7] to actions [N, 1]."""
 
 

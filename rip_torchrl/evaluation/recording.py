@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from rip_torchrl.errors import RipError
 from rip_torchrl.evaluation.files import atomic_path
 from rip_torchrl.evaluation.rollout import Trajectories
 
@@ -38,7 +39,7 @@ _DTYPES = {"step": np.int64, "arm_count": np.int32, "pendulum_count": np.int32, 
            "step_us": np.int64, "state": np.int64, "faults": np.int64}  # fmt: skip
 
 
-class RecordingError(ValueError):
+class RecordingError(RipError, ValueError):
     """A file that is not a recording this project wrote, or one that cannot be evaluated."""
 
 

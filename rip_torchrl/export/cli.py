@@ -29,18 +29,18 @@ from omegaconf import DictConfig, OmegaConf
 
 from rip_torchrl.config import CONFIG_DIR, ConfigError, build_dataclass, to_mapping
 from rip_torchrl.envs.factory import make_env
+from rip_torchrl.errors import RipError
 from rip_torchrl.evaluation.files import atomic_directory, atomic_path, write_json, write_text
-from rip_torchrl.evaluation.policies import ArrayPolicy, Policy, PolicyError
+from rip_torchrl.evaluation.policies import ArrayPolicy, Policy
 from rip_torchrl.export import c_codegen
 from rip_torchrl.export.onnx_export import MIN_OPSET, export_float_onnx
-from rip_torchrl.export.quantize import HIDDEN_CODES, QuantizationError, calibrate, qdq_onnx
+from rip_torchrl.export.quantize import HIDDEN_CODES, calibrate, qdq_onnx
 from rip_torchrl.export.rollouts import closed_loop_observations, closed_loop_summary, matches_reference
 from rip_torchrl.export.runtime import INT8_MODEL_NAME, CActor, Int8Actor, OnnxActor
 from rip_torchrl.export.source import ActorSource, load_actor_source
-from rip_torchrl.export.toolchain import ToolchainError, cortex_m4_footprint
+from rip_torchrl.export.toolchain import cortex_m4_footprint
 from rip_torchrl.interface.manifest import MANIFEST_NAME, sha256_of
 from rip_torchrl.interface.observation import OBSERVATION_KEYS
-from rip_torchrl.plant.params import PlantConfigError
 from rip_torchrl.rl.run_directory import adopt_the_trained_plant
 
 FLOAT_ONNX_NAME = "actor.onnx"
@@ -52,7 +52,7 @@ EXPORT_FILES = (FLOAT_ONNX_NAME, INT8_MODEL_NAME, QDQ_ONNX_NAME, *C_FILES, TRAIN
 MANIFEST_FORMAT = "rip_torchrl.export_manifest/1"
 
 
-class ExportCheckError(RuntimeError):
+class ExportCheckError(RipError, RuntimeError):
     """An exported variant failed a parity or closed-loop check (the files and manifest are written)."""
 
 
@@ -413,15 +413,7 @@ def main(cfg: DictConfig) -> None:
             if note:
                 print(f"rip-export: {note}", flush=True)
         run_export(cfg)
-    except (
-        PolicyError,
-        ConfigError,
-        PlantConfigError,
-        QuantizationError,
-        ToolchainError,
-        ExportCheckError,
-        FileNotFoundError,
-    ) as error:
+    except (RipError, FileNotFoundError) as error:
         raise SystemExit(f"rip-export: error: {error}") from None
 
 

@@ -55,6 +55,7 @@ import numpy as np
 import onnx
 from onnx import TensorProto, helper, numpy_helper
 
+from rip_torchrl.errors import RipError
 from rip_torchrl.evaluation.files import write_text
 from rip_torchrl.export.source import DenseLayer
 
@@ -76,7 +77,7 @@ TANH_TABLE_SIZE = (OUTPUT_CODE_MAX >> TANH_STEP_BITS) + 2  # 129 points over [0,
 ACTION_CODE_MAX = 32767  # Q15 action
 
 
-class QuantizationError(ValueError):
+class QuantizationError(RipError, ValueError):
     """A layer cannot be represented in the integer scheme, or a quantized-model file is malformed."""
 
 

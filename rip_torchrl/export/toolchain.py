@@ -9,6 +9,8 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from rip_torchrl.errors import RipError
+
 WARNING_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic")
 # Parity builds: no fused multiply-add, so each float product is rounded as PyTorch's is.
 HOST_FLAGS = (*WARNING_FLAGS, "-O2", "-ffp-contract=off", "-fPIC", "-shared")
@@ -16,7 +18,7 @@ CORTEX_M4_FLAGS = ("-mcpu=cortex-m4", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "
 ARM_OPTIMIZATION = ("-O3", "-funroll-loops")
 
 
-class ToolchainError(RuntimeError):
+class ToolchainError(RipError, RuntimeError):
     """A compiler is missing or rejected a source file."""
 
 

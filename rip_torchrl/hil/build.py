@@ -9,6 +9,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from rip_torchrl.errors import RipError
 from rip_torchrl.resources import (
     CONFIG_DIR,
     FIRMWARE_BUILD_DIR,
@@ -22,7 +23,7 @@ TARGETS = ("qemu", "stm32f4")
 PRECISIONS = ("f32", "q8")
 
 
-class BuildError(RuntimeError):
+class BuildError(RipError, RuntimeError):
     """The toolchain is missing or `make` failed."""
 
 

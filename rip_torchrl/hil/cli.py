@@ -30,17 +30,18 @@ import numpy as np
 import torch
 from hydra.errors import HydraException
 
-from rip_torchrl.config import ConfigError, compose_config
+from rip_torchrl.config import compose_config
 from rip_torchrl.envs.factory import make_base_env
+from rip_torchrl.errors import RipError
 from rip_torchrl.evaluation.files import atomic_path, write_json
 from rip_torchrl.evaluation.metrics import aggregate
 from rip_torchrl.evaluation.plots import plot_trajectories
 from rip_torchrl.evaluation.recording import Recording
 from rip_torchrl.evaluation.report import format_table, metrics_payload
 from rip_torchrl.evaluation.rollout import Trajectories
-from rip_torchrl.hil.build import PRECISIONS, BuildError, build_image
+from rip_torchrl.hil.build import PRECISIONS, build_image
 from rip_torchrl.hil.constants import FirmwareConstants, firmware_config
-from rip_torchrl.hil.link import LinkError, SerialLink, TerminatedError, stop_on_sigterm
+from rip_torchrl.hil.link import SerialLink, TerminatedError, stop_on_sigterm
 from rip_torchrl.hil.loop import (
     EpisodeConditions,
     HilError,
@@ -51,7 +52,6 @@ from rip_torchrl.hil.loop import (
 )
 from rip_torchrl.hil.protocol import Board, Fault, Ready, State
 from rip_torchrl.hil.qemu import MACHINES, QemuFirmware
-from rip_torchrl.plant.params import PlantConfigError
 
 
 def seeded_episodes(cfg, episodes: int, seed: int) -> tuple[torch.Tensor, list[EpisodeConditions]]:
@@ -211,7 +211,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             print(f"wrote {args.record}: {len(episodes)} runs recorded by the firmware")
         plot_trajectories(trajectory, args.out / "trajectories.png", highlight=0)
         print(f"wrote {args.out}/metrics.json, trajectories.npz, trajectories.png")
-    except (BuildError, ConfigError, PlantConfigError, HilError, LinkError, HydraException, FileNotFoundError) as error:
+    except (RipError, HydraException, FileNotFoundError) as error:
         raise SystemExit(f"rip-hil: error: {error}") from None
     except TerminatedError as stopped:
         raise SystemExit(f"rip-hil: {stopped}") from None

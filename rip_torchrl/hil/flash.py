@@ -18,8 +18,9 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from rip_torchrl.hil.build import PRECISIONS, BuildError, image_path, make_command, run_make
-from rip_torchrl.hil.link import LinkError, SerialLink
+from rip_torchrl.errors import RipError
+from rip_torchrl.hil.build import PRECISIONS, image_path, make_command, run_make
+from rip_torchrl.hil.link import SerialLink
 from rip_torchrl.hil.protocol import Board, Ready
 from rip_torchrl.hil.qemu import READY_TIMEOUT, free_tcp_port, qemu_command
 
@@ -33,7 +34,7 @@ INSTALL_HINTS = {
 NO_PROBE = {"openocd": ("open failed", "No ST-LINK", "unable to open"), "pyocd": ("No connected debug probes",)}
 
 
-class FlashError(RuntimeError):
+class FlashError(RipError, RuntimeError):
     """A flashing tool, its configuration or the probe is missing, or the tool failed: one line."""
 
 
@@ -155,7 +156,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             boot_qemu(elf, args.port or free_tcp_port())
             return
         run_flash(args.tool, elf)
-    except (BuildError, FlashError, LinkError, FileNotFoundError) as error:
+    except (RipError, FileNotFoundError) as error:
         raise SystemExit(f"rip-flash: error: {error}") from None
 
 

@@ -11,6 +11,7 @@ from typing import TypeVar
 
 import serial
 
+from rip_torchrl.errors import RipError
 from rip_torchrl.hil.protocol import (
     PROTOCOL_VERSION,
     Command,
@@ -27,7 +28,7 @@ DEFAULT_BAUDRATE = 115200
 MessageT = TypeVar("MessageT")
 
 
-class LinkError(RuntimeError):
+class LinkError(RipError, RuntimeError):
     """The link could not be opened, or the expected reply did not come."""
 
 

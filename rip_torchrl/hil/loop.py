@@ -18,6 +18,7 @@ import torch
 from torch import Tensor
 
 from rip_torchrl.envs.rotary_pendulum import RotaryPendulumEnv
+from rip_torchrl.errors import RipError
 from rip_torchrl.evaluation.rollout import Trajectories
 from rip_torchrl.hil.constants import FirmwareConstants
 from rip_torchrl.hil.link import LinkError, SerialLink
@@ -41,7 +42,7 @@ from rip_torchrl.plant.dynamics import Coefficients
 REPLY_TIMEOUT = 10.0  # s of wall clock per step: only a guard against a dead firmware, never a measurement
 
 
-class HilError(RuntimeError):
+class HilError(RipError, RuntimeError):
     """The firmware does not match the host's config, or refused a command."""
 
 

@@ -25,11 +25,12 @@ import torch
 from hydra.errors import HydraException
 
 from rip_torchrl.envs.factory import make_base_env
+from rip_torchrl.errors import RipError
 from rip_torchrl.evaluation.files import write_text
 from rip_torchrl.evaluation.recording import Recording
-from rip_torchrl.hil.build import PRECISIONS, BuildError, build_image
+from rip_torchrl.hil.build import PRECISIONS, build_image
 from rip_torchrl.hil.constants import firmware_config
-from rip_torchrl.hil.link import DEFAULT_BAUDRATE, LinkError, SerialLink, TerminatedError, stop_on_sigterm
+from rip_torchrl.hil.link import DEFAULT_BAUDRATE, SerialLink, TerminatedError, stop_on_sigterm
 from rip_torchrl.hil.loop import HilSession
 from rip_torchrl.hil.protocol import (
     Command,
@@ -260,7 +261,7 @@ def main(argv: Sequence[str] | None = None) -> None:
                             excitation=excitation)  # fmt: skip
     except (KeyboardInterrupt, TerminatedError):
         pass  # what was recorded is still written below
-    except (BuildError, LinkError, HydraException, FileNotFoundError) as error:
+    except (RipError, HydraException, FileNotFoundError) as error:
         raise SystemExit(f"rip-monitor: error: {error}") from None
     if args.csv:
         write_text(args.csv, recorder.csv())

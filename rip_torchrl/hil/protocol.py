@@ -16,6 +16,7 @@ import struct
 from dataclasses import dataclass, field
 from typing import ClassVar
 
+from rip_torchrl.errors import RipError
 from rip_torchrl.interface.messages import (
     ENUMERATION_BY_NAME,
     FRAME_OVERHEAD,
@@ -31,7 +32,7 @@ MAX_PAYLOAD = MAX_BODY + FRAME_OVERHEAD
 MAX_ENCODED = MAX_PAYLOAD + MAX_PAYLOAD // 254 + 1
 
 
-class ProtocolError(ValueError):
+class ProtocolError(RipError, ValueError):
     """A message that cannot be encoded (a field out of range)."""
 
 

@@ -16,10 +16,11 @@ from typing import Any
 
 import yaml
 
+from rip_torchrl.errors import RipError
 from rip_torchrl.resources import PLANT_CONFIG_DIR
 
 
-class PlantConfigError(ValueError):
+class PlantConfigError(RipError, ValueError):
     """A plant file is missing a key or holds a value that is not physical."""
 
 

@@ -10,8 +10,10 @@ from typing import Any
 
 import torch
 
+from rip_torchrl.errors import RipError
 
-class CheckpointError(RuntimeError):
+
+class CheckpointError(RipError, RuntimeError):
     """A checkpoint file is missing or cannot be read."""
 
 

@@ -11,6 +11,8 @@ from types import TracebackType
 
 from omegaconf import DictConfig, OmegaConf
 
+from rip_torchrl.errors import RipError
+
 LOCK_NAME = ".lock"
 # Overrides a resume refuses: they change the networks, the buffer's contents or their meaning (rewards,
 # observations, the plant), which the checkpoint was made with. Training length, evaluation, logging,
@@ -31,7 +33,7 @@ KEYS_FIXED_BY_A_CHECKPOINT = (
 )
 
 
-class RunDirectoryError(RuntimeError):
+class RunDirectoryError(RipError, RuntimeError):
     """The run directory cannot be used as asked: one line naming the directory and why."""
 
 

@@ -21,10 +21,10 @@ from hydra import compose, initialize_config_dir
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from rip_torchrl.config import CONFIG_DIR, ConfigError, build_dataclass, to_mapping
+from rip_torchrl.config import CONFIG_DIR, build_dataclass, to_mapping
+from rip_torchrl.errors import RipError
 from rip_torchrl.evaluation.files import atomic_directory
-from rip_torchrl.evaluation.recording import RecordingError
-from rip_torchrl.plant.params import PlantConfigError, plant_from_mapping
+from rip_torchrl.plant.params import plant_from_mapping
 from rip_torchrl.sysid import data, report
 from rip_torchrl.sysid.fit import FitSettings, estimate_states, fit
 from rip_torchrl.sysid.model import PlantModel
@@ -116,7 +116,7 @@ def identify(cfg: DictConfig, out: Path) -> Path:
 def main(cfg: DictConfig) -> None:
     try:
         path = identify(cfg, Path(HydraConfig.get().runtime.output_dir))
-    except (data.SysidError, RecordingError, ConfigError, PlantConfigError) as error:
+    except RipError as error:
         raise SystemExit(f"rip-sysid: error: {error}") from None
     identified = path.parent.parent.resolve()
     print((identified / "report.md").read_text())

@@ -10,10 +10,11 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from rip_torchrl.errors import RipError
 from rip_torchrl.evaluation.recording import Recording
 
 
-class SysidError(ValueError):
+class SysidError(RipError, ValueError):
     """Input that cannot be identified from: a bad recording, too little data, a bad setting."""
 
 

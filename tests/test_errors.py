@@ -1,0 +1,35 @@
+"""Every error rip_torchrl raises for a bad input or a missing tool is a `RipError`, the one class each CLI
+turns into a one-line message and a non-zero exit."""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import pkgutil
+
+import rip_torchrl
+from rip_torchrl.errors import RipError
+
+NOT_ERRORS = {"rip_torchrl.hil.link.TerminatedError"}  # SIGTERM / SIGHUP as an exception: a stop, not a fault
+
+
+def package_exceptions() -> dict[str, type]:
+    found = {}
+    for module_info in pkgutil.walk_packages(rip_torchrl.__path__, "rip_torchrl."):
+        module = importlib.import_module(module_info.name)
+        for name, value in vars(module).items():
+            if inspect.isclass(value) and issubclass(value, Exception) and value.__module__ == module.__name__:
+                found[f"{module.__name__}.{name}"] = value
+    return found
+
+
+def test_every_error_class_of_the_package_is_a_rip_error():
+    errors = {name: cls for name, cls in package_exceptions().items() if name not in NOT_ERRORS}
+    assert len(errors) >= 15
+    assert [name for name, cls in errors.items() if not issubclass(cls, RipError)] == []
+
+
+def test_each_keeps_its_builtin_base_for_callers_that_catch_it():
+    errors = package_exceptions()
+    assert issubclass(errors["rip_torchrl.config.ConfigError"], ValueError)
+    assert issubclass(errors["rip_torchrl.hil.build.BuildError"], RuntimeError)
