@@ -12,13 +12,17 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
+import signal
 import stat
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
 import onnxruntime
 
+from rip_torchrl.errors import RipError
 from rip_torchrl.export.c_codegen import HEADER_NAME
 from rip_torchrl.export.quantize import QuantizedMLP
 from rip_torchrl.export.toolchain import HOST_FLAGS, build_shared_library
@@ -75,6 +79,54 @@ class Int8Actor:
         return self.model.act(observation_batch(observation))
 
 
+class CPolicyError(RipError, RuntimeError):
+    """A C policy crashed or hung when first called in a child process."""
+
+
+PROBE_TIMEOUT_S = 60.0  # a guard against a policy that never returns, not a measurement
+# Run in a child: load the library, call it on every row of the probe batch (stdin, float32 [N, dim]).
+_PROBE = """
+import ctypes, sys
+library = ctypes.CDLL(sys.argv[1])
+act = library.rip_policy_act
+act.argtypes, act.restype = [ctypes.c_void_p], ctypes.c_float
+data = sys.stdin.buffer.read()
+row = 4 * int(sys.argv[2])
+buffer = ctypes.create_string_buffer(data, len(data))
+for offset in range(0, len(data), row):
+    act(ctypes.addressof(buffer) + offset)
+"""
+
+
+def probe_observations(rows_per_kind: int = 64, seed: int = 0) -> np.ndarray:
+    """float32 [N, OBSERVATION_DIM]: zeros, the bounds' corners, and random rows over the ranges a policy sees
+    (unit sin/cos and actions, velocities to +-50 rad/s) and far beyond them (+-1e6)."""
+    generator = np.random.default_rng(seed)
+    typical = generator.uniform(-1.0, 1.0, (rows_per_kind, OBSERVATION_DIM))
+    typical[:, [2, 5]] *= 50.0
+    extreme = generator.uniform(-1e6, 1e6, (rows_per_kind, OBSERVATION_DIM))
+    corners = np.array([np.full(OBSERVATION_DIM, sign) for sign in (-1.0, 1.0)])
+    return np.concatenate([np.zeros((1, OBSERVATION_DIM)), corners, typical, extreme]).astype(np.float32)
+
+
+def probe_in_child(library_path: Path, source: Path) -> None:
+    """Call the compiled policy on `probe_observations()` in a child process first: a crash there (a foreign
+    C file that segfaults) is a CPolicyError naming the source and the signal, not the end of the caller."""
+    try:
+        command = [sys.executable, "-c", _PROBE, str(library_path), str(OBSERVATION_DIM)]
+        probes = probe_observations().tobytes()
+        result = subprocess.run(command, input=probes, capture_output=True, timeout=PROBE_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        raise CPolicyError(f"{source}: the policy did not return within {PROBE_TIMEOUT_S:.0f} s on the probe "
+                           "observations (run in a child process)") from None  # fmt: skip
+    if result.returncode < 0:
+        name = signal.Signals(-result.returncode).name
+        raise CPolicyError(f"{source}: the policy crashed ({name}) on a probe observation (run in a child process "
+                           "before it is loaded here)")  # fmt: skip
+    if result.returncode != 0:
+        raise CPolicyError(f"{source}: the probe of its compiled library failed: {result.stderr.decode()[-500:]}")
+
+
 def _check_private(path: Path) -> None:
     """PermissionError unless `path` is this user's own directory or regular file, writable by no one else."""
     info = path.lstat()
@@ -96,7 +148,8 @@ class CActor:
     The library is cached under `$RIP_TORCHRL_CACHE` (default: `rip_torchrl_cactor_<uid>` in the system
     temp dir) by the sha256 of the source, the header and the flags, so a changed file is always rebuilt.
     Loading a library runs its constructors, so one is loaded only from a directory and a file this user owns
-    and no one else can write (PermissionError otherwise): nothing planted in a shared temp dir runs.
+    and no one else can write (PermissionError otherwise): nothing planted in a shared temp dir runs. It is
+    called in a child process first (`probe_in_child`): a policy that crashes is a CPolicyError, not a crash.
     """
 
     def __init__(self, c_source_path: str | Path, cache_dir: str | Path | None = None) -> None:
@@ -119,6 +172,7 @@ class CActor:
             # with the wrong ABI) fails to build.
             build_shared_library(self.path, partial, prototypes=header)
             os.replace(partial, self.library_path)
+        probe_in_child(self.library_path, self.path)
         self._library = ctypes.CDLL(str(self.library_path))
         self._act = self._library.rip_policy_act
         self._act.argtypes = [ctypes.c_void_p]

@@ -11,7 +11,7 @@ import pytest
 
 from rip_torchrl.export.c_codegen import FLOAT_SOURCE_NAME, HEADER_NAME, INT8_SOURCE_NAME
 from rip_torchrl.export.cli import run_export
-from rip_torchrl.export.runtime import CActor, Int8Actor
+from rip_torchrl.export.runtime import CActor, CPolicyError, Int8Actor
 from rip_torchrl.export.toolchain import ToolchainError, cortex_m4_footprint
 from tests.export.conftest import SHORT_EPISODES, export_config
 
@@ -131,4 +131,20 @@ def test_a_c_policy_of_another_signature_fails_to_build_instead_of_being_called(
     source = tmp_path / "foreign.c"
     source.write_text("int rip_policy_act(int x) { return x + 1; }\n")
     with pytest.raises(ToolchainError, match=r"conflicting types for .rip_policy_act"):
+        CActor(source, cache_dir=tmp_path / "cache")
+
+
+def test_a_c_policy_that_crashes_is_an_error_naming_the_signal_not_a_dead_process(tmp_path, exported):
+    """A foreign C policy runs first in a child process on probe observations: a segfault there is a
+    CPolicyError naming the file and the signal, and the caller (rip-eval) lives on to print it."""
+    shutil.copy(exported / HEADER_NAME, tmp_path / HEADER_NAME)
+    source = tmp_path / "crashing.c"
+    source.write_text(
+        '#include "rip_policy.h"\n'
+        "float rip_policy_act(const float obs[RIP_POLICY_OBS_DIM]) {\n"
+        "    volatile float *nowhere = (volatile float *)0;\n"
+        "    return obs[0] > 0.5f ? *nowhere : 0.0f;  /* crashes on some observations only */\n"
+        "}\n"
+    )
+    with pytest.raises(CPolicyError, match=r"crashing\.c: the policy crashed \(SIGSEGV\) on a probe observation"):
         CActor(source, cache_dir=tmp_path / "cache")
