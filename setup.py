@@ -20,7 +20,7 @@ BUNDLED = {
         "actor_int8_qdq.onnx",
         "rip_policy.h",
         "rip_policy_*.c",
-    ),  # fmt: skip
+    ),
 }
 
 

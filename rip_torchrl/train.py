@@ -14,7 +14,6 @@ seed's stopping rule reads.
 from __future__ import annotations
 
 import importlib.metadata
-import inspect
 import math
 import platform
 import shutil
@@ -22,7 +21,8 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -43,23 +43,11 @@ from rip_torchrl.envs.factory import make_base_env, make_env
 from rip_torchrl.errors import RipError
 from rip_torchrl.evaluation.files import write_json
 from rip_torchrl.rl import checkpoint, fine_tune
-from rip_torchrl.rl.agents import (
-    AlgoConfig,
-    actor_parameters,
-    critic_in_keys,
-    critic_loss_keys,
-    critic_parameters,
-    make_actor,
-    make_critic,
-    make_critic_loss,
-    make_exploration_policy,
-    make_loss,
-)
-from rip_torchrl.rl.averaging import AveragedActor
+from rip_torchrl.rl.agents import AlgoConfig, critic_in_keys, make_exploration_policy
+from rip_torchrl.rl.learner import Learner, make_learner
 from rip_torchrl.rl.n_step import NStepTransitions
 from rip_torchrl.rl.run_directory import RunDirectoryError, RunLock, check_resume_overrides, truncate_csv_logs
 from rip_torchrl.rl.settings import CollectorConfig, Settings
-from rip_torchrl.rl.smoothness import make_smoothness_penalty
 from rip_torchrl.task.reset import UprightCurriculum
 from rip_torchrl.task.success import swing_up_success
 
@@ -249,82 +237,15 @@ def _train(cfg: DictConfig, run_dir: Path) -> str:
     torch.set_num_threads(settings.train.threads)
     torch.manual_seed(cfg.seed)
     env = make_training_env(cfg, settings.collector.num_envs, seed=cfg.seed)
-    action_spec = env.action_spec_unbatched
-    actor = make_actor(settings.algo, action_spec)
     initial = fine_tune.load_initial_agent(cfg.init_from) if cfg.get("init_from") and not cfg.resume else None
-    if initial is not None and not initial.full:  # an actor alone: before the loss copies it into its targets
-        fine_tune.load_into(actor, initial.state["actor"], "actor", initial.path)
-    critic = make_critic(settings.algo)
-    loss, target_updater = make_loss(settings.algo, actor, critic, action_spec)
-    actor_optimizer = torch.optim.Adam(actor_parameters(loss), lr=settings.optim.actor_lr)
-    critic_optimizer = torch.optim.Adam(critic_parameters(settings.algo, loss), lr=settings.optim.critic_lr)
+    learner = make_learner(settings, env.action_spec_unbatched, initial)
     buffer = make_replay_buffer(settings)
-    progress = Progress()
-
-    last = run_dir / LAST_CHECKPOINT
-    saved_average = None
-    if initial is not None:
-        saved_average = initial.state["actor"]
-        if initial.full:
-            fine_tune.load_into(loss, fine_tune.from_averaged_actor(initial.state), "agent", initial.path)
-            actor_optimizer.load_state_dict(initial.state["actor_optimizer"])
-            critic_optimizer.load_state_dict(initial.state["critic_optimizer"])
-            if cfg.get("init_from_replay_buffer"):
-                if "replay_buffer" not in initial.state:
-                    raise checkpoint.CheckpointError(f"init_from_replay_buffer: {initial.path} holds no replay "
-                                                     "buffer (only last.pt does)")  # fmt: skip
-                buffer.load_state_dict(initial.state["replay_buffer"])
-    if cfg.resume:
-        state = checkpoint.load(last)
-        loss.load_state_dict(state["loss"])
-        actor_optimizer.load_state_dict(state["actor_optimizer"])
-        critic_optimizer.load_state_dict(state["critic_optimizer"])
-        buffer.load_state_dict(state["replay_buffer"])
-        progress = Progress(**state["progress"])
-        torch.set_rng_state(state["torch_rng"])
-        env.base_env.set_seed(int(state["env_seed"]))
-        saved_average = state.get("actor")
-        # Rows logged after the checkpoint were lost with the process that wrote them; they come again.
-        truncate_csv_logs(run_dir / "logs", progress.frames)
-    # Made after loading, so that a checkpoint without the average (older runs) starts it at the trained actor.
-    averaged_actor = AveragedActor(actor, settings.algo.actor_average_tau)
-    if saved_average is not None:
-        averaged_actor.load_state_dict(saved_average)
-
-    # The three files a run writes nest: actor.pt/best.pt (the averaged actor) in agent.pt (and the critics,
-    # targets, optimizers) in last.pt (and the buffer, counters and RNG a resume continues from).
-    def actor_state() -> dict:
-        return {"actor": averaged_actor.module.state_dict(), "algo": vars(settings.algo), "frames": progress.frames}
-
-    def agent_state() -> dict:
-        return {**actor_state(), "loss": loss.state_dict(), "actor_optimizer": actor_optimizer.state_dict(),
-                "critic_optimizer": critic_optimizer.state_dict()}  # fmt: skip
-
-    def save_last() -> None:
-        checkpoint.atomic_save(
-            {
-                **agent_state(),
-                "replay_buffer": buffer.state_dict(),
-                "progress": vars(progress),
-                "torch_rng": torch.get_rng_state(),
-                # A resumed run reseeds the env from the counters: new episodes, no repeats.
-                "env_seed": cfg.seed + 1 + progress.frames,
-                "config": OmegaConf.to_container(cfg, resolve=True),
-            },
-            last,
-        )
-
-    interrupted = False
-
-    def on_sigint(signum, frame) -> None:
-        nonlocal interrupted
-        interrupted = True
-
-    previous_handler = signal.signal(signal.SIGINT, on_sigint)
-    exploration_policy = make_exploration_policy(settings.algo, actor, action_spec)
+    if initial is not None and cfg.get("init_from_replay_buffer"):
+        fine_tune.load_replay_buffer(buffer, initial)
+    progress = resume_from_last_checkpoint(run_dir, learner, buffer, env) if cfg.resume else Progress()
     collector = Collector(
         env,
-        exploration_policy,
+        make_exploration_policy(settings.algo, learner.actor, env.action_spec_unbatched),
         frames_per_batch=settings.collector.frames_per_batch,
         total_frames=-1,
         # A run from a trained agent explores with it (and its noise) from the first frame.
@@ -332,114 +253,201 @@ def _train(cfg: DictConfig, run_dir: Path) -> str:
     )
     logger = make_logger(settings, run_dir)
     eval_env = make_env(cfg, batch_size=(settings.train.eval_episodes,))
-    bar = tqdm(
-        total=settings.train.max_frames, initial=progress.frames, unit="frames", file=sys.stdout, mininterval=2.0
-    )
-    started, frames_at_start = time.perf_counter(), progress.frames
-    tick, last_log = started, (started, progress.frames)
-    # On absolute multiples of each interval, so a resumed run evaluates, checkpoints and logs at the frames an
-    # uninterrupted one would (a run preempted more often than it evaluates still evaluates).
-    next_eval = next_multiple(progress.frames, settings.train.eval_every_frames)
-    next_checkpoint = next_multiple(progress.frames, settings.train.checkpoint_every_frames)
-    next_log = next_multiple(progress.frames, settings.logger.log_every_frames)
-    losses: dict[str, Tensor] = {}
-    returns_since_log: list[float] = []
-    reason = ""
-    update = make_update(loss, actor_optimizer, critic_optimizer, critic_loss_keys(settings.algo),
-                         settings.optim.grad_clip, settings.train.compile_update,
-                         make_smoothness_penalty(settings.algo, actor.module),
-                         critic_loss=make_critic_loss(settings.algo, loss))  # fmt: skip
     to_transitions = NStepTransitions(settings.replay_buffer.n_steps, settings.algo.gamma)
     stored_keys = transition_keys(settings.algo) + to_transitions.added_keys
     upright_episodes = UprightEpisodes(env.base_env.reset_distribution, settings.collector.num_envs)
-    for batch in collector:
-        transitions = to_transitions(batch)
-        if transitions is not None:
-            buffer.extend(transitions.select(*stored_keys))
-        finished = batch["next", "done"].squeeze(-1)
-        progress.episodes += int(finished.sum())
-        # The stopping rule's window counts only episodes from the seed's reset, not the upright curriculum's.
-        from_seed_reset = (finished & ~upright_episodes.started_upright(batch)).reshape(-1)
-        batch = batch.reshape(-1)
-        progress.frames += batch.numel()
-        new_returns = batch["next", "episode_reward"][from_seed_reset].flatten().tolist()
-        returns_since_log.extend(new_returns)
-        progress.recent_returns = (progress.recent_returns + new_returns)[-settings.train.window :]
-
-        updates = round(batch.numel() * settings.collector.updates_per_frame)
-        if progress.frames >= settings.collector.init_random_frames and updates > 0:
-            # One draw for all of this batch's mini-batches: the buffer does not change between them, so
-            # this is the distribution of `updates` separate draws without their per-call overhead.
-            batch_size = settings.replay_buffer.batch_size
-            for sample in buffer.sample(updates * batch_size).reshape(updates, batch_size).unbind(0):
-                progress.updates += 1
-                update_actor = (
-                    progress.updates % settings.algo.policy_delay == 0
-                    and progress.frames >= settings.train.actor_hold_frames
-                )
-                losses.update(update(sample, update_actor))
-                if update_actor:
-                    target_updater.step()
-                    averaged_actor.step()
-
-        now = time.perf_counter()
-        progress.elapsed_s += now - tick
-        tick = now
-        window_mean = progress.window_mean(settings.train.window)
-        if progress.frames >= next_eval:
-            next_eval = next_multiple(progress.frames, settings.train.eval_every_frames)
-            eval_return, progress.last_eval_success = evaluate(eval_env, averaged_actor.module, seed=cfg.seed + 10_000)
-            logger.log_scalar("eval/return", eval_return, step=progress.frames)
-            logger.log_scalar("eval/success_rate", progress.last_eval_success, step=progress.frames)
-            logger.log_scalar("eval/elapsed_s", progress.elapsed_s, step=progress.frames)
-            if eval_return > progress.best_eval_return:
-                progress.best_eval_return = eval_return
-                checkpoint.atomic_save(actor_state(), run_dir / BEST_CHECKPOINT)
-        steps_per_second = (progress.frames - frames_at_start) / (time.perf_counter() - started)
-        if progress.frames >= next_log:
-            next_log = next_multiple(progress.frames, settings.logger.log_every_frames)
-            for name, value in losses.items():
-                logger.log_scalar(f"train/{name}", value.item(), step=progress.frames)
-            if returns_since_log:
-                mean_return = sum(returns_since_log) / len(returns_since_log)
-                logger.log_scalar("train/episode_return", mean_return, step=progress.frames)
-                returns_since_log.clear()
-            logger.log_scalar("train/window_mean_return", max(window_mean, -1e9), step=progress.frames)
-            logger.log_scalar("train/episodes", progress.episodes, step=progress.frames)
-            # env steps per second since the previous log line (the compile warm-up stays in its own interval)
-            logger.log_scalar("train/fps", (progress.frames - last_log[1]) / (now - last_log[0]), step=progress.frames)
-            last_log = (now, progress.frames)
-        bar.update(batch.numel())
-        bar.set_postfix(
-            episodes=progress.episodes,
-            window_return=f"{window_mean:.1f}",
-            eval_success=f"{progress.last_eval_success:.2f}",
-            steps_s=f"{steps_per_second:.0f}",
-        )
-
-        if window_mean >= settings.train.stop_return:
-            reason = f"window mean return {window_mean:.1f} >= {settings.train.stop_return} (the seed's criterion)"
-        elif progress.last_eval_success >= settings.train.stop_success_rate:
-            reason = f"evaluation success rate {progress.last_eval_success:.2f} >= {settings.train.stop_success_rate}"
-        elif progress.episodes >= settings.train.max_episodes:
-            reason = f"reached max_episodes = {settings.train.max_episodes}"
-        elif progress.frames >= settings.train.max_frames:
-            reason = f"reached max_frames = {settings.train.max_frames}"
-        elif interrupted:
-            reason = "interrupted (SIGINT); resume with resume=" + str(run_dir)
-        if reason or progress.frames >= next_checkpoint:
-            next_checkpoint = next_multiple(progress.frames, settings.train.checkpoint_every_frames)
-            save_last()
-        if reason:
-            break
+    schedule = Schedule(progress.frames, settings)
+    meter = TrainingMeter(settings, progress)
+    losses: dict[str, Tensor] = {}
+    reason = ""
+    with sigint_flag() as interrupted:
+        for batch in collector:
+            # 1. Store the batch; count its frames and the finished episodes' returns.
+            transitions = to_transitions(batch)
+            if transitions is not None:
+                buffer.extend(transitions.select(*stored_keys))
+            meter.add_batch(batch, upright_episodes.started_upright(batch))
+            # 2. Learn: updates_per_frame gradient steps per collected frame, after the random frames.
+            updates = round(batch.numel() * settings.collector.updates_per_frame)
+            if progress.frames >= settings.collector.init_random_frames and updates > 0:
+                # One draw for all of this batch's mini-batches: the buffer does not change between them, so
+                # this is the distribution of `updates` separate draws without their per-call overhead.
+                batch_size = settings.replay_buffer.batch_size
+                for sample in buffer.sample(updates * batch_size).reshape(updates, batch_size).unbind(0):
+                    progress.updates += 1
+                    losses.update(learner.update(sample, progress.updates, progress.frames))
+            # 3. Evaluate the averaged actor, log, decide whether to stop, checkpoint.
+            meter.tick()
+            if schedule.due("eval", progress.frames):
+                eval_return, progress.last_eval_success = evaluate(eval_env, learner.averaged_actor.module,
+                                                                   seed=cfg.seed + 10_000)  # fmt: skip
+                meter.log_evaluation(logger, eval_return)
+                if eval_return > progress.best_eval_return:
+                    progress.best_eval_return = eval_return
+                    checkpoint.atomic_save(learner.actor_state(progress.frames), run_dir / BEST_CHECKPOINT)
+            if schedule.due("log", progress.frames):
+                meter.log_training(logger, losses)
+            meter.show(batch.numel())
+            reason = stop_reason(settings, progress, interrupted.raised, run_dir)
+            if reason or schedule.due("checkpoint", progress.frames):
+                save_last_checkpoint(run_dir, cfg, learner, buffer, progress)
+            if reason:
+                break
     collector.shutdown()
-    bar.close()
-    signal.signal(signal.SIGINT, previous_handler)
-    checkpoint.atomic_save(actor_state(), run_dir / FINAL_ACTOR)
-    checkpoint.atomic_save(agent_state(), run_dir / FINAL_AGENT)
+    meter.close()
+    checkpoint.atomic_save(learner.actor_state(progress.frames), run_dir / FINAL_ACTOR)
+    checkpoint.atomic_save(learner.agent_state(progress.frames), run_dir / FINAL_AGENT)
     write_json(run_dir / SUMMARY, run_summary(reason, progress))
     print(f"stopped: {reason} after {progress.frames} frames, {progress.episodes} episodes; run dir {run_dir}")
     return reason
+
+
+def resume_from_last_checkpoint(run_dir: Path, learner: Learner, buffer: TensorDictReplayBuffer,
+                                env: TransformedEnv) -> Progress:  # fmt: skip
+    """Continue `run_dir`'s run exactly: networks, optimizers, buffer, counters, RNG, and its logs cut back."""
+    state = checkpoint.load(run_dir / LAST_CHECKPOINT)
+    learner.load_agent_state(state)
+    buffer.load_state_dict(state["replay_buffer"])
+    progress = Progress(**state["progress"])
+    torch.set_rng_state(state["torch_rng"])
+    env.base_env.set_seed(int(state["env_seed"]))
+    # Rows logged after the checkpoint were lost with the process that wrote them; they come again.
+    truncate_csv_logs(run_dir / "logs", progress.frames)
+    return progress
+
+
+def save_last_checkpoint(run_dir: Path, cfg: DictConfig, learner: Learner, buffer: TensorDictReplayBuffer,
+                         progress: Progress) -> None:  # fmt: skip
+    """last.pt: the agent, and the buffer, counters and RNG a resume continues from."""
+    checkpoint.atomic_save(
+        {
+            **learner.agent_state(progress.frames),
+            "replay_buffer": buffer.state_dict(),
+            "progress": vars(progress),
+            "torch_rng": torch.get_rng_state(),
+            # A resumed run reseeds the env from the counters: new episodes, no repeats.
+            "env_seed": cfg.seed + 1 + progress.frames,
+            "config": OmegaConf.to_container(cfg, resolve=True),
+        },
+        run_dir / LAST_CHECKPOINT,
+    )
+
+
+class Schedule:
+    """When to evaluate, log and checkpoint: on absolute multiples of each interval, so a resumed run does
+    so at the frames an uninterrupted one would (a run preempted more often than it evaluates still does)."""
+
+    def __init__(self, frames: int, settings: Settings) -> None:
+        self.every = {"eval": settings.train.eval_every_frames, "log": settings.logger.log_every_frames,
+                      "checkpoint": settings.train.checkpoint_every_frames}  # fmt: skip
+        self.next = {name: next_multiple(frames, every) for name, every in self.every.items()}
+
+    def due(self, name: str, frames: int) -> bool:
+        """Whether `name` is due at `frames`; if so, the next one is scheduled."""
+        if frames < self.next[name]:
+            return False
+        self.next[name] = next_multiple(frames, self.every[name])
+        return True
+
+
+class TrainingMeter:
+    """The counters of `Progress` a batch moves, the wall time, the progress bar and the logged scalars."""
+
+    def __init__(self, settings: Settings, progress: Progress) -> None:
+        self.settings, self.progress = settings, progress
+        self.started = self.last_tick = time.perf_counter()
+        self.frames_at_start = progress.frames
+        self.last_log = (self.started, progress.frames)
+        self.returns_since_log: list[float] = []
+        self.bar = tqdm(total=settings.train.max_frames, initial=progress.frames, unit="frames", file=sys.stdout,
+                        mininterval=2.0)  # fmt: skip
+
+    def add_batch(self, batch: TensorDictBase, started_upright: Tensor) -> None:
+        """Count a collector batch [num_envs, T]; `started_upright` marks the curriculum's episodes, which the
+        stopping rule's window leaves out (it counts only episodes from the seed's reset)."""
+        progress = self.progress
+        finished = batch["next", "done"].squeeze(-1)
+        progress.episodes += int(finished.sum())
+        from_seed_reset = (finished & ~started_upright).reshape(-1)
+        progress.frames += batch.numel()
+        new_returns = batch["next", "episode_reward"].reshape(-1)[from_seed_reset].flatten().tolist()
+        self.returns_since_log.extend(new_returns)
+        progress.recent_returns = (progress.recent_returns + new_returns)[-self.settings.train.window :]
+
+    def tick(self) -> None:
+        now = time.perf_counter()
+        self.progress.elapsed_s += now - self.last_tick
+        self.last_tick = now
+
+    def log_evaluation(self, logger: Logger, eval_return: float) -> None:
+        progress = self.progress
+        logger.log_scalar("eval/return", eval_return, step=progress.frames)
+        logger.log_scalar("eval/success_rate", progress.last_eval_success, step=progress.frames)
+        logger.log_scalar("eval/elapsed_s", progress.elapsed_s, step=progress.frames)
+
+    def log_training(self, logger: Logger, losses: dict[str, Tensor]) -> None:
+        progress, frames = self.progress, self.progress.frames
+        for name, value in losses.items():
+            logger.log_scalar(f"train/{name}", value.item(), step=frames)
+        if self.returns_since_log:
+            mean_return = sum(self.returns_since_log) / len(self.returns_since_log)
+            logger.log_scalar("train/episode_return", mean_return, step=frames)
+            self.returns_since_log.clear()
+        window_mean = progress.window_mean(self.settings.train.window)
+        logger.log_scalar("train/window_mean_return", max(window_mean, -1e9), step=frames)
+        logger.log_scalar("train/episodes", progress.episodes, step=frames)
+        # env steps per second since the previous log line (the compile warm-up stays in its own interval)
+        logger.log_scalar("train/fps", (frames - self.last_log[1]) / (self.last_tick - self.last_log[0]), step=frames)
+        self.last_log = (self.last_tick, frames)
+
+    def show(self, frames: int) -> None:
+        progress = self.progress
+        self.bar.update(frames)
+        self.bar.set_postfix(
+            episodes=progress.episodes,
+            window_return=f"{progress.window_mean(self.settings.train.window):.1f}",
+            eval_success=f"{progress.last_eval_success:.2f}",
+            steps_s=f"{(progress.frames - self.frames_at_start) / (time.perf_counter() - self.started):.0f}",
+        )
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def stop_reason(settings: Settings, progress: Progress, interrupted: bool, run_dir: Path) -> str:
+    """Why the run stops after this batch ("" to go on): the seed's window criterion first, as in Table II."""
+    train_settings = settings.train
+    window_mean = progress.window_mean(train_settings.window)
+    if window_mean >= train_settings.stop_return:
+        return f"window mean return {window_mean:.1f} >= {train_settings.stop_return} (the seed's criterion)"
+    if progress.last_eval_success >= train_settings.stop_success_rate:
+        return f"evaluation success rate {progress.last_eval_success:.2f} >= {train_settings.stop_success_rate}"
+    if progress.episodes >= train_settings.max_episodes:
+        return f"reached max_episodes = {train_settings.max_episodes}"
+    if progress.frames >= train_settings.max_frames:
+        return f"reached max_frames = {train_settings.max_frames}"
+    if interrupted:
+        return "interrupted (SIGINT); resume with resume=" + str(run_dir)
+    return ""
+
+
+class _Flag:
+    raised = False
+
+
+@contextmanager
+def sigint_flag() -> Iterator[_Flag]:
+    """Ctrl-C sets `flag.raised` instead of raising: the run stops after its batch and checkpoints first."""
+    flag = _Flag()
+
+    def on_sigint(signum, frame) -> None:
+        flag.raised = True
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
+    try:
+        yield flag
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def run_summary(reason: str, progress: Progress) -> dict:
@@ -462,77 +470,6 @@ def run_summary(reason: str, progress: Progress) -> dict:
         },
         "commit": git.stdout.strip() if git.returncode == 0 else None,
     }
-
-
-def make_update(loss, actor_optimizer, critic_optimizer, critic_keys: tuple[str, ...], grad_clip: float,
-                compile_update: bool, actor_penalty: Callable[[TensorDictBase], Tensor] | None = None, *,
-                critic_loss: Callable[[TensorDictBase], dict[str, Tensor]],
-                ) -> Callable[[TensorDictBase, bool], dict[str, Tensor]]:  # fmt: skip
-    """`update(sample, update_actor)`: one critic step, and with `update_actor` one actor step too.
-
-    `loss(sample)` gives every term; `critic_loss(sample)` (`make_critic_loss`) only the
-    `critic_keys` terms, which is all a step without the actor needs. `actor_penalty(sample)` (the
-    smoothness terms) is added to the actor's loss and logged as `loss_smoothness`.
-
-    TorchRL's losses detach the critic inside the actor loss and the actor
-    inside the critic target, so one backward pass gives each network its own
-    gradient; stepping before the second backward would invalidate the graph.
-    With `compile_update` the whole step (losses, backward, clipping, Adam)
-    goes through torch.compile: the networks are tiny, so Python and
-    tensordict overhead, not arithmetic, set the speed. Dynamo splits it at
-    `backward()` into two graphs, and each piece costs a guarded cache lookup;
-    `_in_graph_step` keeps the optimizer steps from splitting it further.
-    """
-    critic_params = [p for group in critic_optimizer.param_groups for p in group["params"]]
-    actor_params = [p for group in actor_optimizer.param_groups for p in group["params"]]
-    all_params = critic_params + actor_params
-    step_critics, step_actor = (
-        (_in_graph_step(critic_optimizer), _in_graph_step(actor_optimizer))
-        if compile_update
-        else (critic_optimizer.step, actor_optimizer.step)
-    )
-
-    def update(sample: TensorDictBase, update_actor: bool) -> dict[str, Tensor]:
-        if update_actor:
-            loss_values = loss(sample)
-            logged = {key: loss_values[key] for key in (*critic_keys, "loss_actor")}
-        else:
-            logged = critic_loss(sample)
-        if update_actor and actor_penalty is not None:
-            logged["loss_smoothness"] = actor_penalty(sample)
-        total = sum(logged.values())
-        for parameter in all_params:  # Optimizer.zero_grad is not traced: it would split the graph twice more
-            parameter.grad = None
-        total.backward()
-        torch.nn.utils.clip_grad_norm_(critic_params, grad_clip)
-        step_critics()
-        if update_actor:
-            torch.nn.utils.clip_grad_norm_(actor_params, grad_clip)
-            step_actor()
-        return {key: value.detach() for key, value in logged.items()}
-
-    if not compile_update:
-        return update
-    # The loss modules and optimizers keep their structure for the whole run (only tensor values change),
-    # so the guards on them are skipped: evaluating them was a fifth of the compiled step's time.
-    return torch.compile(update, options={"guard_filter_fn": torch.compiler.skip_guard_on_all_nn_modules_unsafe})
-
-
-def _in_graph_step(optimizer: torch.optim.Optimizer) -> Callable[[], None]:
-    """`optimizer.step()` for use inside torch.compile, without the graph breaks around it.
-
-    `Optimizer.step` is wrapped so that it runs with grad disabled behind a graph break on each
-    side (torch/optim/optimizer.py `_use_grad_for_differentiable`, pytorch#104053); with two
-    optimizers that cut the post-backward graph into five pieces. The undecorated step under our
-    own `no_grad` is the same arithmetic in one piece: 7 % less time per update (in-process A/B).
-    """
-    undecorated = inspect.unwrap(type(optimizer).step)
-
-    def step() -> None:
-        with torch.no_grad():
-            undecorated(optimizer)
-
-    return step
 
 
 @hydra.main(config_path=str(CONFIG_DIR), config_name="config", version_base="1.3")

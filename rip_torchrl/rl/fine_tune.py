@@ -76,3 +76,10 @@ def load_into(module: nn.Module, state: dict[str, Any], what: str, path: Path) -
         shapes = str(error).splitlines()[-1].strip() if str(error) else ""
         raise CheckpointError(f"init_from = {path}: its {what} does not fit this run's algo (another "
                               f"algo.hidden_sizes or algorithm?): {shapes}") from None  # fmt: skip
+
+
+def load_replay_buffer(buffer: Any, initial: InitialAgent) -> None:
+    """init_from_replay_buffer: start `buffer` with the source run's transitions (only a last.pt holds them)."""
+    if "replay_buffer" not in initial.state:
+        raise CheckpointError(f"init_from_replay_buffer: {initial.path} holds no replay buffer (only last.pt does)")
+    buffer.load_state_dict(initial.state["replay_buffer"])

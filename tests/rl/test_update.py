@@ -1,42 +1,29 @@
 """The gradient step (critics, actor, smoothness penalty): compiled and eager compute the same updates."""
 
 import copy
+import dataclasses
 
 import pytest
 import torch
 import torch._inductor.config
 
 from rip_torchrl.config import compose_config
-from rip_torchrl.rl.agents import (
-    actor_parameters,
-    critic_loss_keys,
-    critic_parameters,
-    make_actor,
-    make_critic,
-    make_critic_loss,
-    make_loss,
-)
+from rip_torchrl.rl.agents import critic_loss_keys, make_actor, make_critic, make_critic_loss, make_loss
+from rip_torchrl.rl.learner import Learner, make_learner
 from rip_torchrl.rl.settings import Settings
-from rip_torchrl.rl.smoothness import make_smoothness_penalty
-from rip_torchrl.train import make_training_env, make_update, transition_keys
+from rip_torchrl.train import make_training_env, transition_keys
 
 
-def _learner(settings: Settings, action_spec, compile_update: bool, seed: int = 0):
+def _learner(settings: Settings, action_spec, compile_update: bool, seed: int = 0) -> Learner:
     torch.manual_seed(seed)
-    actor, critic = make_actor(settings.algo, action_spec), make_critic(settings.algo)
-    loss, _ = make_loss(settings.algo, actor, critic, action_spec)
-    actor_optimizer = torch.optim.Adam(actor_parameters(loss), lr=settings.optim.actor_lr)
-    critic_optimizer = torch.optim.Adam(critic_parameters(settings.algo, loss), lr=settings.optim.critic_lr)
-    update = make_update(loss, actor_optimizer, critic_optimizer, critic_loss_keys(settings.algo),
-                         settings.optim.grad_clip, compile_update, make_smoothness_penalty(settings.algo, actor.module),
-                         critic_loss=make_critic_loss(settings.algo, loss))  # fmt: skip
-    update.optimizers = (actor_optimizer, critic_optimizer)
-    return loss, update
+    train = dataclasses.replace(settings.train, compile_update=compile_update)
+    return make_learner(dataclasses.replace(settings, train=train), action_spec)
 
 
-def _seeded(update, batch, step: int):
+def _seeded(learner: Learner, batch, step: int):
+    """Update number step + 1: the actor steps on odd `step`s (policy_delay 2)."""
     torch.manual_seed(step)
-    return update(batch, step % 2 == 1)
+    return learner.update(batch, step + 1, frames=0)
 
 
 def _setup(*overrides: str):
@@ -61,45 +48,44 @@ def _max_actor_difference(first, second) -> float:
 @torch._inductor.config.patch(fallback_random=True)
 def test_compiled_update_matches_eager():
     settings, action_spec, batches = _setup()
-    learners = [_learner(settings, action_spec, compile_update) for compile_update in (False, True)]
+    eager, compiled = (_learner(settings, action_spec, compile_update) for compile_update in (False, True))
     for step, batch in enumerate(batches):
-        eager, compiled = (_seeded(update, copy.deepcopy(batch), step) for _, update in learners)
-        assert ("loss_smoothness" in eager) == (step % 2 == 1), "the penalty rides with the actor step"
-        for key in eager:
-            torch.testing.assert_close(compiled[key], eager[key], rtol=1e-4, atol=1e-5, msg=f"step {step}: {key}")
-    (eager_loss, eager_update), (compiled_loss, compiled_update) = learners
-    moved = _max_actor_difference(eager_loss, compiled_loss)
+        eager_losses, compiled_losses = (_seeded(learner, copy.deepcopy(batch), step) for learner in (eager, compiled))
+        assert ("loss_smoothness" in eager_losses) == (step % 2 == 1), "the penalty rides with the actor step"
+        for key in eager_losses:
+            torch.testing.assert_close(compiled_losses[key], eager_losses[key], rtol=1e-4, atol=1e-5,
+                                       msg=f"step {step}: {key}")  # fmt: skip
+    moved = _max_actor_difference(eager.loss, compiled.loss)
     assert moved < 1e-5, f"actor parameters differ by {moved} after 6 steps"
     # The compiled step runs Adam inside the graph; its state (step counts, moments) is what a checkpoint saves.
-    for name, eager_optimizer, compiled_optimizer in zip(("actor", "critic"), eager_update.optimizers,
-                                                         compiled_update.optimizers, strict=True):  # fmt: skip
+    pairs = ((eager.actor_optimizer, compiled.actor_optimizer), (eager.critic_optimizer, compiled.critic_optimizer))
+    for name, (eager_optimizer, compiled_optimizer) in zip(("actor", "critic"), pairs, strict=True):
         eager_state, compiled_state = eager_optimizer.state_dict()["state"], compiled_optimizer.state_dict()["state"]
         assert eager_state.keys() == compiled_state.keys(), f"{name} optimizer: state for different parameters"
         for index, state in eager_state.items():
             for key, value in state.items():
                 torch.testing.assert_close(compiled_state[index][key], value, rtol=1e-4, atol=1e-6,
                                            msg=f"{name} optimizer parameter {index}: {key}")  # fmt: skip
-    assert eager_update.optimizers[0].state_dict()["state"][0]["step"].item() == 3, "3 actor steps in 6 updates"
+    assert eager.actor_optimizer.state_dict()["state"][0]["step"].item() == 3, "3 actor steps in 6 updates"
 
 
 @torch._inductor.config.patch(fallback_random=True)
 def test_a_second_compiled_update_in_the_process_steps_its_own_networks():
     """The compiled step skips the guards on nn modules; a second learner must still not reuse the first's."""
     settings, action_spec, batches = _setup()
-    first_loss, first_update = _learner(settings, action_spec, compile_update=True, seed=0)
+    first = _learner(settings, action_spec, compile_update=True, seed=0)
     for step, batch in enumerate(batches[:2]):
-        _seeded(first_update, copy.deepcopy(batch), step)
-    first_before = copy.deepcopy(first_loss.actor_network_params)
-    (eager_loss, eager_update), (compiled_loss, compiled_update) = (
-        _learner(settings, action_spec, compile_update, seed=1) for compile_update in (False, True)
-    )
+        _seeded(first, copy.deepcopy(batch), step)
+    first_before = copy.deepcopy(first.loss.actor_network_params)
+    eager, compiled = (_learner(settings, action_spec, compile_update, seed=1) for compile_update in (False, True))
     for step, batch in enumerate(batches):
-        eager, compiled = (_seeded(update, copy.deepcopy(batch), step) for update in (eager_update, compiled_update))
-        for key in eager:
-            torch.testing.assert_close(compiled[key], eager[key], rtol=1e-4, atol=1e-5, msg=f"step {step}: {key}")
-    assert _max_actor_difference(eager_loss, compiled_loss) < 1e-5
+        eager_losses, compiled_losses = (_seeded(learner, copy.deepcopy(batch), step) for learner in (eager, compiled))
+        for key in eager_losses:
+            torch.testing.assert_close(compiled_losses[key], eager_losses[key], rtol=1e-4, atol=1e-5,
+                                       msg=f"step {step}: {key}")  # fmt: skip
+    assert _max_actor_difference(eager.loss, compiled.loss) < 1e-5
     untouched = max((p - q).abs().max().item() for p, q in zip(first_before.values(True, True),
-                    first_loss.actor_network_params.values(True, True), strict=True))  # fmt: skip
+                    first.loss.actor_network_params.values(True, True), strict=True))  # fmt: skip
     assert untouched == 0.0, "the second learner's steps moved the first learner's actor"
 
 
@@ -124,8 +110,8 @@ def test_a_compiled_sac_update_leaves_a_loss_that_checkpoints():
     """SACLoss creates its target-entropy buffer lazily; created inside the compiled step it was lost."""
     settings, action_spec, batches = _setup("algo=sac", "algo.smoothness_spatial_weight=0.0",
                                             "algo.smoothness_temporal_weight=0.0")  # fmt: skip
-    loss, update = _learner(settings, action_spec, compile_update=True)
+    learner = _learner(settings, action_spec, compile_update=True)
     for step, batch in enumerate(batches[:2]):
-        update(copy.deepcopy(batch), True)  # SAC steps the actor every time (policy_delay 1)
-        state = loss.state_dict()
+        learner.update(copy.deepcopy(batch), step + 1, frames=0)  # SAC steps the actor every time (policy_delay 1)
+        state = learner.loss.state_dict()
         assert "_target_entropy" in state, f"step {step}: the target entropy is missing from the checkpoint"
