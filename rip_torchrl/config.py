@@ -18,10 +18,11 @@ class ConfigError(RipError, ValueError):
     """A config group holds an unknown key or a value of the wrong kind."""
 
 
-def compose_config(overrides: Sequence[str] = ()) -> DictConfig:
-    """The root config `conf/config.yaml` with Hydra overrides, outside a Hydra app."""
+def compose_config(overrides: Sequence[str] = (), config_name: str = "config") -> DictConfig:
+    """`conf/<config_name>.yaml` (rip-train's `config`, or `eval`, `export`, `sysid`) with Hydra overrides,
+    composed outside a Hydra app as the CLI composes it."""
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
-        return compose(config_name="config", overrides=list(overrides))
+        return compose(config_name=config_name, overrides=list(overrides))
 
 
 def to_mapping(node: Any) -> dict[str, Any]:

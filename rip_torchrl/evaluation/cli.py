@@ -19,11 +19,10 @@ from pathlib import Path
 
 import hydra
 import torch
-from hydra import compose, initialize_config_dir
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from rip_torchrl.config import CONFIG_DIR, build_dataclass
+from rip_torchrl.config import CONFIG_DIR, build_dataclass, compose_config
 from rip_torchrl.envs.factory import make_env
 from rip_torchrl.errors import RipError
 from rip_torchrl.evaluation import plots, robustness
@@ -70,8 +69,7 @@ class EvalConfig:
 
 def compose_eval_config(overrides: Sequence[str] = ()) -> DictConfig:
     """`conf/eval.yaml` with Hydra overrides, outside a Hydra app (the Python API of `rip-eval`)."""
-    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
-        return compose(config_name="eval", overrides=list(overrides))
+    return compose_config(overrides, config_name="eval")
 
 
 def median_episode(swing_up_time: torch.Tensor) -> int:

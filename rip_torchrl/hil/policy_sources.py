@@ -15,13 +15,12 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import torch
-from hydra import compose, initialize_config_dir
 from torchrl.data import Bounded
 
-from rip_torchrl.config import CONFIG_DIR, build_dataclass, compose_config
+from rip_torchrl.config import build_dataclass, compose_config
 from rip_torchrl.export.cli import ExportCheckError, run_export
 from rip_torchrl.rl.agents import AlgoConfig, make_actor
-from rip_torchrl.rl.checkpoint import atomic_save
+from rip_torchrl.rl.checkpoint import actor_file_state, atomic_save
 
 RANDOM_ACTOR_NAME = "random_actor.pt"
 
@@ -32,7 +31,7 @@ def save_random_actor(path: Path, seed: int) -> None:
     torch.manual_seed(seed)
     actor = make_actor(algo, Bounded(-1.0, 1.0, (1,)))
     path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_save({"actor": actor.state_dict(), "algo": vars(algo), "frames": 0}, path)
+    atomic_save(actor_file_state(actor.state_dict(), algo, frames=0), path)
 
 
 def export_random_policy(out: Path, seed: int = 0, observations: int = 2000) -> None:
@@ -46,10 +45,8 @@ def export_random_policy(out: Path, seed: int = 0, observations: int = 2000) -> 
         f"export.observations={observations}",
         "export.validation_episodes=0",
     ]
-    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
-        cfg = compose(config_name="export", overrides=overrides)
     try:
-        run_export(cfg)
+        run_export(compose_config(overrides, config_name="export"))
     except ExportCheckError as error:
         print(f"policy_sources: random actor exported; {error}")
 

@@ -20,6 +20,13 @@ class CheckpointError(RipError, RuntimeError):
 _NO_ROOM = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
 
 
+def actor_file_state(actor_weights: dict[str, torch.Tensor], algo: Any, frames: int) -> dict[str, Any]:
+    """What an actor file (actor.pt, best.pt, and the actor part of agent.pt / last.pt) holds: the actor's
+    weights, the `algo` config (an `AlgoConfig`) they fit, and the frames they were trained for.
+    `evaluation.policies.load_checkpoint_actor` reads it."""
+    return {"actor": actor_weights, "algo": vars(algo), "frames": frames}
+
+
 def atomic_save(payload: Any, path: Path) -> None:
     """`torch.save` that never leaves a truncated `path`: a reader sees the old file or the new one. A write
     that fails (a full disk) removes its temporary file and raises CheckpointError naming the cause."""

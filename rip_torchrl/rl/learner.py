@@ -30,6 +30,7 @@ from rip_torchrl.rl.agents import (
     make_loss,
 )
 from rip_torchrl.rl.averaging import AveragedActor
+from rip_torchrl.rl.checkpoint import actor_file_state
 from rip_torchrl.rl.settings import Settings
 from rip_torchrl.rl.smoothness import make_smoothness_penalty
 
@@ -70,7 +71,7 @@ class Learner:
     # The files a run writes nest: actor.pt / best.pt (the averaged actor) in agent.pt (and the critics,
     # targets and optimizers) in last.pt (and the buffer, counters and RNG a resume continues from).
     def actor_state(self, frames: int) -> dict[str, Any]:
-        return {"actor": self.averaged_actor.module.state_dict(), "algo": vars(self.settings.algo), "frames": frames}
+        return actor_file_state(self.averaged_actor.module.state_dict(), self.settings.algo, frames)
 
     def agent_state(self, frames: int) -> dict[str, Any]:
         return {**self.actor_state(frames), "loss": self.loss.state_dict(),

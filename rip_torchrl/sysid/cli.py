@@ -17,11 +17,10 @@ from pathlib import Path
 
 import hydra
 import torch
-from hydra import compose, initialize_config_dir
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from rip_torchrl.config import CONFIG_DIR, build_dataclass, to_mapping
+from rip_torchrl.config import CONFIG_DIR, build_dataclass, compose_config, to_mapping
 from rip_torchrl.errors import RipError
 from rip_torchrl.evaluation.files import atomic_directory
 from rip_torchrl.plant.params import plant_from_mapping
@@ -67,8 +66,7 @@ class SysidConfig:
 
 def compose_sysid_config(overrides: Sequence[str] = ()) -> DictConfig:
     """`conf/sysid.yaml` with Hydra overrides, outside a Hydra app (the Python API of `rip-sysid`)."""
-    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
-        return compose(config_name="sysid", overrides=list(overrides))
+    return compose_config(overrides, config_name="sysid")
 
 
 def identify(cfg: DictConfig, out: Path) -> Path:

@@ -7,12 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig, OmegaConf
 from tensordict.nn import TensorDictModule
 from torchrl.data import Bounded
 
-from rip_torchrl.config import CONFIG_DIR, build_dataclass, compose_config
+from rip_torchrl.config import build_dataclass, compose_config
 from rip_torchrl.envs.factory import make_env
 from rip_torchrl.evaluation.policies import ActorPolicy
 from rip_torchrl.export.rollouts import closed_loop_observations
@@ -26,8 +25,7 @@ PARITY_OBSERVATIONS = 10_000
 
 def export_config(*overrides: str) -> DictConfig:
     """`conf/export.yaml` with overrides, composed as `rip-export` composes it."""
-    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
-        return compose(config_name="export", overrides=list(overrides))
+    return compose_config(overrides, config_name="export")
 
 
 def run_export_cli(*overrides: str, timeout: float = 600) -> subprocess.CompletedProcess:
