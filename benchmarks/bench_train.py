@@ -51,7 +51,7 @@ def train_run(run_dir: Path, overrides: list[str]) -> str:
     result = subprocess.run(command, capture_output=True, text=True)
     if result.returncode:
         raise RuntimeError(f"{' '.join(command)} failed:\n{result.stderr[-3000:]}")
-    return next((line for line in result.stdout.splitlines() if line.startswith("stopped:")), "")
+    return next((line.split("stopped: ", 1)[1] for line in result.stdout.splitlines() if "stopped: " in line), "")
 
 
 def learn(args: argparse.Namespace, scratch: Path) -> list[str]:
@@ -74,7 +74,7 @@ def learn(args: argparse.Namespace, scratch: Path) -> list[str]:
                 result = f"100 % success at {first:,} frames, {elapsed[first] / 60:.1f} min"
             total = max(elapsed.values(), default=0.0) / 60
             what = f"{algo} seed {seed}: first 100 % success on 100 seeded resets"
-            row = _row(what, f"{result}; {total:.1f} min in all, {stop.removeprefix('stopped: ')}")
+            row = _row(what, f"{result}; {total:.1f} min in all, {stop}")
             print(row, flush=True)
             rows.append(row)
         if len(seeds) > 1:

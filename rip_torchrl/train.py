@@ -14,6 +14,7 @@ seed's stopping rule reads.
 from __future__ import annotations
 
 import importlib.metadata
+import logging
 import math
 import platform
 import shutil
@@ -68,6 +69,8 @@ FINAL_ACTOR = "actor.pt"
 FINAL_AGENT = "agent.pt"  # last.pt without the replay buffer: small enough to ship, what init_from starts from
 SUMMARY = "summary.json"  # why and where the run stopped, in how long, with which versions
 # conf/config.yaml's hydra.output_subdir: no .hydra/ for a resumed run, whose run dir already has its own.
+# Hydra sends this to the console and to the run's train.log (with the time of each line).
+log = logging.getLogger("rip-train")
 OmegaConf.register_new_resolver("hydra_subdir_unless_resume", lambda resume: None if resume else ".hydra", replace=True)
 
 
@@ -243,6 +246,9 @@ def _train(cfg: DictConfig, run_dir: Path) -> str:
     if initial is not None and cfg.get("init_from_replay_buffer"):
         fine_tune.load_replay_buffer(buffer, initial)
     progress = resume_from_last_checkpoint(run_dir, learner, buffer, env) if cfg.resume else Progress()
+    source = f"resuming at frame {progress.frames:,}" if cfg.resume else f"from {initial.path}" if initial else "fresh"
+    log.info(f"run dir {run_dir}: {cfg.algo.name} on plant {cfg.plant.name}, seed {cfg.seed}, {source}, "
+             f"up to {settings.train.max_frames:,} frames")  # fmt: skip
     collector = Collector(
         env,
         make_exploration_policy(settings.algo, learner.actor, env.action_spec_unbatched),
@@ -282,6 +288,10 @@ def _train(cfg: DictConfig, run_dir: Path) -> str:
                 eval_return, progress.last_eval_success = evaluate(eval_env, learner.averaged_actor.module,
                                                                    seed=cfg.seed + 10_000)  # fmt: skip
                 meter.log_evaluation(logger, eval_return)
+                log.info(
+                    f"frames {progress.frames:,}: evaluation success {progress.last_eval_success:.2f}, "
+                    f"return {eval_return:.1f} (best so far {max(eval_return, progress.best_eval_return):.1f})"
+                )
                 if eval_return > progress.best_eval_return:
                     progress.best_eval_return = eval_return
                     checkpoint.atomic_save(learner.actor_state(progress.frames), run_dir / BEST_CHECKPOINT)
@@ -298,7 +308,7 @@ def _train(cfg: DictConfig, run_dir: Path) -> str:
     checkpoint.atomic_save(learner.actor_state(progress.frames), run_dir / FINAL_ACTOR)
     checkpoint.atomic_save(learner.agent_state(progress.frames), run_dir / FINAL_AGENT)
     write_json(run_dir / SUMMARY, run_summary(reason, progress))
-    print(f"stopped: {reason} after {progress.frames} frames, {progress.episodes} episodes; run dir {run_dir}")
+    log.info(f"stopped: {reason} after {progress.frames} frames, {progress.episodes} episodes; run dir {run_dir}")
     return reason
 
 

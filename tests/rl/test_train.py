@@ -48,6 +48,8 @@ def test_smoke_training_through_the_cli(tmp_path, algo):
     result = _run(tmp_path, f"algo={algo}", "train.max_frames=384")
     assert result.returncode == 0, result.stderr[-3000:]
     assert "stopped: reached max_frames = 384" in result.stdout
+    train_log = (tmp_path / "train.log").read_text()  # Hydra's log file of the run, with a time on each line
+    assert "evaluation success" in train_log and "stopped: reached max_frames = 384" in train_log
     for name in ("last.pt", "best.pt", "actor.pt", "agent.pt", ".hydra/config.yaml"):
         assert (tmp_path / name).is_file(), name
     summary = json.loads((tmp_path / "summary.json").read_text())
