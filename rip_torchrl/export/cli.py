@@ -15,7 +15,7 @@ import hashlib
 import json
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,6 +25,7 @@ import numpy as np
 import onnx
 import torch
 from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from rip_torchrl.config import CONFIG_DIR, ConfigError, build_dataclass, to_mapping
@@ -405,11 +406,24 @@ def _write_export_set(
     return manifest, checks.failed
 
 
+def check_out_per_job(overrides: Sequence[str], multirun: bool) -> None:
+    """ConfigError when the jobs of a multirun (`rip-export -m`) would all write one `out`: it must name
+    each job's own directory through an interpolation, e.g. `out=exports/${hydra:job.num}`."""
+    if not multirun:
+        return
+    given = [override.split("=", 1)[1] for override in overrides if override.lstrip("+").startswith("out=")]
+    if given and "${" not in given[-1]:
+        raise ConfigError(f"out = {given[-1]}: every job of this multirun (-m) would overwrite it; give each its "
+                          f"own directory, e.g. out={given[-1].rstrip('/')}/${{hydra:job.num}}")  # fmt: skip
+
+
 @hydra.main(config_path=str(CONFIG_DIR), config_name="export", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     try:
+        hydra_config = HydraConfig.get()
+        check_out_per_job(hydra_config.overrides.task, hydra_config.mode == RunMode.MULTIRUN)
         if cfg.get("checkpoint") is not None:
-            note = adopt_the_trained_plant(cfg, Path(cfg.checkpoint), HydraConfig.get().overrides.task)
+            note = adopt_the_trained_plant(cfg, Path(cfg.checkpoint), hydra_config.overrides.task)
             if note:
                 print(f"rip-export: {note}", flush=True)
         run_export(cfg)

@@ -10,7 +10,7 @@ from hydra.errors import ConfigCompositionException
 
 from rip_torchrl.config import ConfigError
 from rip_torchrl.evaluation.policies import PolicyError
-from rip_torchrl.export.cli import run_export
+from rip_torchrl.export.cli import check_out_per_job, run_export
 from rip_torchrl.export.rollouts import matches_reference
 from rip_torchrl.interface.manifest import sha256_of
 from tests.export.conftest import (
@@ -110,6 +110,20 @@ def test_the_cli_reports_an_error_in_one_line_and_exits_non_zero(tmp_path):
     assert result.returncode != 0
     assert f"rip-export: error: checkpoint = {tmp_path / 'missing.pt'}: no such file" in result.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_a_multirun_whose_jobs_share_one_out_is_refused_before_any_export(tmp_path, actor_checkpoint):
+    result = run_export_cli("-m", f"checkpoint={actor_checkpoint}", f"out={tmp_path / 'out'}", "seed=0,1")
+    assert result.returncode != 0
+    assert f"rip-export: error: out = {tmp_path / 'out'}: every job of this multirun (-m) would overwrite it" in (
+        result.stderr
+    )
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_multirun_out_per_job_is_accepted():
+    check_out_per_job(["checkpoint=a", "out=exports/${hydra:job.num}"], multirun=True)
+    check_out_per_job(["checkpoint=a", "out=exports"], multirun=False)
 
 
 def test_an_interrupted_re_export_leaves_the_previous_set_whole(exported, tmp_path, monkeypatch):
