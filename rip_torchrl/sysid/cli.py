@@ -25,7 +25,7 @@ from rip_torchrl.errors import RipError
 from rip_torchrl.evaluation.files import atomic_directory
 from rip_torchrl.plant.params import plant_from_mapping
 from rip_torchrl.sysid import data, report
-from rip_torchrl.sysid.fit import FitSettings, estimate_states, fit
+from rip_torchrl.sysid.fit import FitSettings, estimate_states, fit, pendulum_sign_errors
 from rip_torchrl.sysid.model import PlantModel
 
 OUTPUT_DIR = "identified"
@@ -64,6 +64,11 @@ class SysidConfig:
         return build_dataclass(cls, values, "sysid")
 
 
+# The mirrored pendulum must predict this much better before the recording is refused: a wrong sign costs a
+# factor 4-20 at the prior (tests/sysid), a prior 30 % off far less.
+MIRRORED_BETTER = 0.5
+
+
 def compose_sysid_config(overrides: Sequence[str] = ()) -> DictConfig:
     """`conf/sysid.yaml` with Hydra overrides, outside a Hydra app (the Python API of `rip-sysid`)."""
     return compose_config(overrides, config_name="sysid")
@@ -80,6 +85,13 @@ def identify(cfg: DictConfig, out: Path) -> Path:
     fit_parts, held_parts = data.split(parts, settings.holdout_fraction)
     windows = data.windows(fit_parts, settings.window_steps)
     model = PlantModel(prior, settings.free, first.period_s, settings.substeps, settings.motor_model)
+    as_recorded, mirrored = pendulum_sign_errors(model, windows, first.resolution, first.period_s)
+    if mirrored < MIRRORED_BETTER * as_recorded:
+        raise data.SysidError(
+            f"{', '.join(settings.recordings)}: the pendulum encoder counts the other way (the prior predicts "
+            f"the pendulum to {mirrored:.3f} rad RMS with its angle mirrored, {as_recorded:.3f} rad as recorded); "
+            "swap its A and B wires or rebuild with `rip-flash --pendulum-encoder-sign -1`, then record again"
+        )
     fit_settings = FitSettings(**{field.name: getattr(settings, field.name) for field in fields(FitSettings)})
     result = fit(model, windows, first.resolution, first.period_s, fit_settings)
     held = data.windows(held_parts, settings.prediction_steps)

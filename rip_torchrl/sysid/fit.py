@@ -276,3 +276,24 @@ def estimate_states(model: PlantModel, log_scale: Tensor, windows: Windows, reso
     problem = _Problem(model, windows, resolution, 1.0, [], fixed_log_scale=log_scale.detach())
     z, _, _, _ = _levenberg_marquardt(problem, _first_states(model, windows, period).reshape(-1), iterations)
     return z.reshape(len(windows), model.state_dim)
+
+
+SIGN_CHECK_STEPS = 10  # measured steps each window's initial state is estimated from
+
+
+def pendulum_sign_errors(model: PlantModel, windows: Windows, resolution: float, period: float) -> tuple[float, float]:
+    """RMS open-loop error (rad) of the prior model's pendulum-angle prediction over `windows`, for the
+    pendulum angles as recorded and mirrored (phi -> 2 pi - phi: the encoder counting the other way).
+
+    An encoder wired the other way round makes the pendulum swing against the arm in the data, which no
+    plant parameters can fit: the mirrored data then predicts several times better (tests/sysid)."""
+    prior = torch.zeros(len(model.free), dtype=torch.float64)
+    errors = []
+    for pendulum in (windows.angles[..., 1], 2.0 * math.pi - windows.angles[..., 1]):
+        angles = torch.stack((windows.angles[..., 0], pendulum), dim=-1)
+        head = Windows(angles[:, : SIGN_CHECK_STEPS + 1].contiguous(), windows.voltages[:, :SIGN_CHECK_STEPS])
+        start = estimate_states(model, prior, head, resolution, period)
+        with torch.no_grad():
+            predicted = model.predict(prior, start, windows.voltages)
+        errors.append(float((predicted[..., 1] - angles[:, 1:, 1]).pow(2).mean().sqrt()))
+    return errors[0], errors[1]

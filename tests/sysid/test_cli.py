@@ -83,6 +83,16 @@ def test_bad_input_is_one_clear_error_and_nothing_is_written(case, message, shor
     assert not (tmp_path / "run" / OUTPUT_DIR).exists()
 
 
+def test_a_pendulum_encoder_counting_the_other_way_is_named_with_the_fix(excitation_file, tmp_path):
+    recording = Recording.load(excitation_file)
+    reversed_counts = recording.counts_per_revolution - 1 - recording.arrays["pendulum_count"]
+    reversed_file = _saved(_with(recording, pendulum_count=reversed_counts), tmp_path / "reversed.npz")
+    cfg = compose_sysid_config([f"recordings=[{reversed_file}]"])
+    with pytest.raises(SysidError, match=r"the pendulum encoder counts the other way .*--pendulum-encoder-sign -1"):
+        identify(cfg, tmp_path / "run")
+    assert not (tmp_path / "run" / OUTPUT_DIR).exists()
+
+
 def test_the_command_line_exits_with_one_line_naming_the_file(tmp_path):
     junk = tmp_path / "rec.npz"
     junk.write_text("hello")
