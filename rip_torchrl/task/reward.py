@@ -8,7 +8,11 @@ baseline P_k = `baseline` while |theta| <= theta_max and |dtheta| <= dtheta_max,
 else 0 (eq. 19). In TorchRL terms the reward of a step uses the state it
 reaches, the action it applied and the action of the step before.
 
-An option beyond the paper, `energy_shaping` = c, adds c (Phi(s') - Phi(s)) with the
+Options beyond the paper: `upright_arm_angle`, `upright_action` and `upright_action_change` add to a1, a5
+and a6 in proportion to the gate g(phi) = ((1 + cos phi) / 2)^4 (1 upright, 0.06 at pi/2, 0 hanging): costs
+that make a balance quiet and centred without taxing the swing-up's arm travel and full-voltage pumping.
+
+`energy_shaping` = c adds c (Phi(s') - Phi(s)) with the
 potential Phi = -|E| of the pendulum's normalized energy E (`plant.dynamics.pendulum_energy`,
 0 at the upright energy, -2 hanging): potential-based shaping, whose sum over an episode
 telescopes to c (Phi(s_T) - Phi(s_0)), so it rewards each swing's energy gain at once
@@ -25,6 +29,9 @@ import torch
 from torch import Tensor, nn
 
 from rip_torchrl.plant.dynamics import Coefficients, pendulum_energy
+
+
+UPRIGHT_GATE_POWER = 4  # g = ((1 + cos phi) / 2)^4: 1 upright, 0.78 at 0.5 rad, 0.06 at pi/2, 0 hanging
 
 
 def wrap_angle(angle: Tensor) -> Tensor:
@@ -47,13 +54,16 @@ class RewardWeights:
     baseline_arm_velocity: float = 30.0  # dtheta_max (rad/s)
     termination: float = 0.0  # added on the step that leaves the arm's hardware travel
     energy_shaping: float = 0.0  # c of the energy potential (module docstring); 0 = eq. 20 alone
+    upright_arm_angle: float = 0.0  # added to a1 near upright, by the gate g(phi) (module docstring)
+    upright_action: float = 0.0  # added to a5 near upright
+    upright_action_change: float = 0.0  # added to a6 near upright
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
             if not math.isfinite(value):
                 raise ValueError(f"reward.{name} = {value}: must be finite")
         costs = ("arm_angle", "pendulum_angle", "arm_velocity", "pendulum_velocity", "action", "action_change")
-        for name in (*costs, "energy_shaping"):
+        for name in (*costs, "energy_shaping", "upright_arm_angle", "upright_action", "upright_action_change"):
             if getattr(self, name) < 0:
                 raise ValueError(f"reward.{name} = {getattr(self, name)}: a weight must be >= 0")
 
@@ -80,14 +90,15 @@ class SwingUpReward(nn.Module):
         `previous_state` [..., 5], and the plant's coefficients `k` (batch-shaped)."""
         w = self.weights
         theta, phi, dtheta, dphi = state[..., 0:1], state[..., 1:2], state[..., 2:3], state[..., 3:4]
+        gate = ((1.0 + torch.cos(phi)) / 2.0) ** UPRIGHT_GATE_POWER
         phi = wrap_angle(phi)
         cost = (
-            w.arm_angle * theta * theta
+            (w.arm_angle + w.upright_arm_angle * gate) * theta * theta
             + w.pendulum_angle * phi * phi
             + w.arm_velocity * dtheta * dtheta
             + w.pendulum_velocity * dphi * dphi
-            + w.action * action * action
-            + w.action_change * (action - previous_action) ** 2
+            + (w.action + w.upright_action * gate) * action * action
+            + (w.action_change + w.upright_action_change * gate) * (action - previous_action) ** 2
         )
         inside = (theta.abs() <= w.baseline_arm_angle) & (dtheta.abs() <= w.baseline_arm_velocity)
         reward = w.baseline * inside.to(cost.dtype) - cost + w.termination * terminated.to(cost.dtype)
