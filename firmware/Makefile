@@ -48,7 +48,7 @@ CONSTANTS := $(GENERATED)/rip_constants.h
 MESSAGES := $(GENERATED)/rip_messages.h
 GENERATED_HEADERS := $(CONSTANTS) $(MESSAGES)
 
-CORE := core/rip_protocol.c core/rip_control.c core/rip_excitation.c core/rip_app.c
+CORE := core/rip_protocol.c core/rip_control.c core/rip_excitation.c core/rip_app.c core/rip_trace.c
 INCLUDES := -Icore -I$(GENERATED) -I$(POLICY_DIR)
 POLICY_FLAGS := $(if $(filter q8,$(PRECISION)),-DRIP_POLICY_Q8)
 # No FMA contraction: the float32 operations then round exactly like torch's, step by step.

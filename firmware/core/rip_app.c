@@ -9,13 +9,6 @@
 #define RIP_POLICY_KIND 0u
 #endif
 
-/* Distinct stores keep the compiler from merging the trace functions into one address. */
-volatile uint8_t rip_trace_point;
-__attribute__((noinline)) void rip_trace_step_begin(void) { rip_trace_point = 1; }
-__attribute__((noinline)) void rip_trace_step_end(void) { rip_trace_point = 2; }
-__attribute__((noinline)) void rip_trace_policy_begin(void) { rip_trace_point = 3; }
-__attribute__((noinline)) void rip_trace_policy_end(void) { rip_trace_point = 4; }
-
 static void send(uint8_t type, const uint8_t *body, size_t length)
 {
     uint8_t wire[RIP_MAX_WIRE];
