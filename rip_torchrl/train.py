@@ -42,7 +42,7 @@ from tqdm import tqdm
 from rip_torchrl.config import CONFIG_DIR, ConfigError, build_dataclass
 from rip_torchrl.envs.factory import make_base_env, make_env
 from rip_torchrl.errors import RipError
-from rip_torchrl.evaluation.files import write_json
+from rip_torchrl.evaluation.files import check_hydra_output_dirs, write_json
 from rip_torchrl.rl import checkpoint, fine_tune
 from rip_torchrl.rl.agents import AlgoConfig, critic_in_keys, make_exploration_policy
 from rip_torchrl.rl.learner import Learner, make_learner
@@ -483,12 +483,21 @@ def run_summary(reason: str, progress: Progress) -> dict:
 
 
 @hydra.main(config_path=str(CONFIG_DIR), config_name="config", version_base="1.3")
-def main(cfg: DictConfig) -> None:
+def hydra_main(cfg: DictConfig) -> None:
     try:
         train(cfg)
     except RipError as error:
         remove_unused_run_directory(cfg)
         raise SystemExit(f"rip-train: error: {error}") from None
+
+
+def main() -> None:
+    """The `rip-train` command: its output paths are checked before Hydra creates them."""
+    try:
+        check_hydra_output_dirs(sys.argv[1:])
+    except RipError as error:
+        raise SystemExit(f"rip-train: error: {error}") from None
+    hydra_main()
 
 
 if __name__ == "__main__":

@@ -10,9 +10,12 @@ import json
 import math
 import os
 import shutil
-from collections.abc import Collection, Iterator
+import tempfile
+from collections.abc import Collection, Iterator, Sequence
 from pathlib import Path
 from typing import Any
+
+from rip_torchrl.errors import RipError
 
 _AT_FDCWD = -100
 _RENAME_EXCHANGE = 2
@@ -150,3 +153,34 @@ def _finite_or_null(value: Any) -> Any:
     if isinstance(value, (list, tuple)):
         return [_finite_or_null(item) for item in value]
     return value
+
+
+class OutputError(RipError, OSError):
+    """An output path that cannot be written."""
+
+
+def check_can_write(path: Path, what: str, directory: bool = True) -> None:
+    """OutputError (one line naming `what` and the reason) unless `path` can be created or replaced: the
+    nearest existing folder at or above its parent is a writable directory. Checked before the work, so
+    a bad output path costs no run."""
+    path = Path(path).absolute()
+    if directory and path.exists() and not path.is_dir():
+        raise OutputError(f"{what} = {path}: exists and is not a directory")
+    folder = path.parent
+    while not folder.exists():
+        folder = folder.parent
+    if not folder.is_dir():
+        raise OutputError(f"{what} = {path}: cannot write there ({folder} is not a directory)")
+    try:  # a real write: access() says yes to root in /proc or on a read-only mount
+        tempfile.TemporaryDirectory(dir=folder, prefix=".rip_write_check_").cleanup()
+    except OSError as error:
+        raise OutputError(f"{what} = {path}: cannot write there ({folder}: {error.strerror})") from None
+
+
+def check_hydra_output_dirs(argv: Sequence[str]) -> None:
+    """`check_can_write` for a `hydra.run.dir=` or `hydra.sweep.dir=` on the command line, before Hydra creates
+    it (Hydra's own failure there is a traceback)."""
+    for argument in argv:
+        for key in ("hydra.run.dir", "hydra.sweep.dir"):
+            if argument.startswith(key + "="):
+                check_can_write(Path(argument.split("=", 1)[1]), key)

@@ -14,6 +14,7 @@ import csv
 import hashlib
 import json
 import math
+import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -31,7 +32,14 @@ from omegaconf import DictConfig, OmegaConf
 from rip_torchrl.config import CONFIG_DIR, ConfigError, build_dataclass, to_mapping
 from rip_torchrl.envs.factory import make_env
 from rip_torchrl.errors import RipError
-from rip_torchrl.evaluation.files import atomic_directory, atomic_path, write_json, write_text
+from rip_torchrl.evaluation.files import (
+    atomic_directory,
+    atomic_path,
+    check_can_write,
+    check_hydra_output_dirs,
+    write_json,
+    write_text,
+)
 from rip_torchrl.evaluation.policies import ArrayPolicy, Policy
 from rip_torchrl.export import c_codegen
 from rip_torchrl.export.onnx_export import MIN_OPSET, export_float_onnx
@@ -237,6 +245,7 @@ def validate_closed_loop(
 def run_export(cfg: DictConfig) -> dict[str, Any]:
     """The whole export; returns the manifest. Raises ExportCheckError after writing if a check failed."""
     job = ExportJob.from_config(cfg)
+    check_can_write(Path(job.out), "out")
     settings = job.export
     torch.set_num_threads(job.threads)
     started = time.perf_counter()
@@ -418,7 +427,7 @@ def check_out_per_job(overrides: Sequence[str], multirun: bool) -> None:
 
 
 @hydra.main(config_path=str(CONFIG_DIR), config_name="export", version_base="1.3")
-def main(cfg: DictConfig) -> None:
+def hydra_main(cfg: DictConfig) -> None:
     try:
         hydra_config = HydraConfig.get()
         check_out_per_job(hydra_config.overrides.task, hydra_config.mode == RunMode.MULTIRUN)
@@ -429,6 +438,15 @@ def main(cfg: DictConfig) -> None:
         run_export(cfg)
     except (RipError, FileNotFoundError) as error:
         raise SystemExit(f"rip-export: error: {error}") from None
+
+
+def main() -> None:
+    """The `rip-export` command: its output paths are checked before Hydra creates them."""
+    try:
+        check_hydra_output_dirs(sys.argv[1:])
+    except RipError as error:
+        raise SystemExit(f"rip-export: error: {error}") from None
+    hydra_main()
 
 
 if __name__ == "__main__":

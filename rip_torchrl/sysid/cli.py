@@ -10,6 +10,7 @@ as `hydra.searchpath=[file://<run dir>/identified] plant=<name>`. docs/sim2real.
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
@@ -22,7 +23,7 @@ from omegaconf import DictConfig
 
 from rip_torchrl.config import CONFIG_DIR, build_dataclass, compose_config, to_mapping
 from rip_torchrl.errors import RipError
-from rip_torchrl.evaluation.files import atomic_directory
+from rip_torchrl.evaluation.files import atomic_directory, check_hydra_output_dirs
 from rip_torchrl.plant.params import plant_from_mapping
 from rip_torchrl.sysid import data, report
 from rip_torchrl.sysid.fit import FitSettings, estimate_states, fit, pendulum_sign_errors
@@ -123,7 +124,7 @@ def identify(cfg: DictConfig, out: Path) -> Path:
 
 
 @hydra.main(config_path=str(CONFIG_DIR), config_name="sysid", version_base="1.3")
-def main(cfg: DictConfig) -> None:
+def hydra_main(cfg: DictConfig) -> None:
     try:
         path = identify(cfg, Path(HydraConfig.get().runtime.output_dir))
     except RipError as error:
@@ -131,6 +132,15 @@ def main(cfg: DictConfig) -> None:
     identified = path.parent.parent.resolve()
     print((identified / "report.md").read_text())
     print(f"rip-sysid: wrote {path}; use it with: hydra.searchpath=[file://{identified}] plant={path.stem}")
+
+
+def main() -> None:
+    """The `rip-sysid` command: its output paths are checked before Hydra creates them."""
+    try:
+        check_hydra_output_dirs(sys.argv[1:])
+    except RipError as error:
+        raise SystemExit(f"rip-sysid: error: {error}") from None
+    hydra_main()
 
 
 if __name__ == "__main__":

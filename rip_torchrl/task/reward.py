@@ -30,7 +30,6 @@ from torch import Tensor, nn
 
 from rip_torchrl.plant.dynamics import Coefficients, pendulum_energy
 
-
 UPRIGHT_GATE_POWER = 4  # g = ((1 + cos phi) / 2)^4: 1 upright, 0.78 at 0.5 rad, 0.06 at pi/2, 0 hanging
 
 

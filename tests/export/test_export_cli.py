@@ -121,6 +121,17 @@ def test_a_multirun_whose_jobs_share_one_out_is_refused_before_any_export(tmp_pa
     assert not (tmp_path / "out").exists()
 
 
+def test_an_out_that_cannot_be_written_is_refused_before_any_work(actor_checkpoint, tmp_path):
+    (tmp_path / "a_file").write_text("")
+    result = run_export_cli(f"checkpoint={actor_checkpoint}", f"out={tmp_path / 'a_file' / 'export'}")
+    assert result.returncode != 0
+    assert result.stderr.strip().splitlines()[-1] == (
+        f"rip-export: error: out = {tmp_path / 'a_file' / 'export'}: cannot write there ({tmp_path / 'a_file'} is "
+        "not a directory)"
+    )
+    assert "closed-loop observations" not in result.stdout
+
+
 def test_a_multirun_out_per_job_is_accepted():
     check_out_per_job(["checkpoint=a", "out=exports/${hydra:job.num}"], multirun=True)
     check_out_per_job(["checkpoint=a", "out=exports"], multirun=False)

@@ -77,6 +77,7 @@ def test_tensorboard_logger_writes_event_files(tmp_path):
          "1e+06 (SI units: larger is no bench-top rig, and overflows the float32 simulation)"),
         ("+max_framez=5", "unknown top-level key(s) max_framez (known: "),
         ("resume=/nonexistent/run", "resume = /nonexistent/run: not a run directory"),
+        ("hydra.run.dir=/proc/rip-run", "hydra.run.dir = /proc/rip-run: cannot write there (/proc: "),
     ],
 )  # fmt: skip
 def test_a_config_mistake_is_one_line_before_training_and_leaves_no_run_directory(tmp_path, override, message):
