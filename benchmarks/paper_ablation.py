@@ -100,6 +100,7 @@ def main() -> None:
     parser.add_argument("--max-frames", type=int, default=100_000)
     parser.add_argument("--scratch", type=Path, default=Path("outputs/paper_ablation"))
     parser.add_argument("--update", type=Path, default=None, help="rewrite the paper-ablation block of this file")
+    parser.add_argument("--finished-only", action="store_true", help="report the finished steps, train none")
     args = parser.parse_args()
     torch.set_num_threads(1)  # one core per process; the rows' machine column says so
     rows = []
@@ -107,6 +108,8 @@ def main() -> None:
         run_dir = args.scratch / f"seed{args.seed}" / f"step{step:02d}"
         overrides = overrides_of(step, args.seed, args.max_frames)
         if not (run_dir / "summary.json").is_file():
+            if args.finished_only:
+                break
             train(run_dir, overrides)
         rows.append(row(what, "rip-train " + " ".join(overrides), step_result(run_dir), args.max_frames))
         print(rows[-1], flush=True)
