@@ -32,6 +32,12 @@ train:                     # Table II: max 1000 episodes, window 10, stop at a w
   actor_hold_frames: 0     # only the critics learn this long (init_from=<an actor file>: its critics start fresh)
 
 hydra:
+  help:
+    app_name: rip-train
+    header: |
+      rip-train: TD3 (or DDPG, SAC) swing-up and balance of a rotary inverted pendulum; a run writes outputs/<date>/<time>/ (README.md: Training).
+      rip-train seed=1 plant=qube_servo2 train.max_frames=150000 | rip-train resume=<run dir> | rip-train -m seed=0,1,2
+      Options are key=value overrides of the config below; groups choose a preset (group=option).
   # A resumed run writes no .hydra/: with hydra.run.dir set to the run it resumes, Hydra would overwrite
   # that run's saved config (which the resume and rip-eval read) with the resuming command's.
   output_subdir: ${hydra_subdir_unless_resume:${resume}}

@@ -27,6 +27,12 @@ plots:
   training_run: null       # a rip-train run dir for training_curve.png (default: the checkpoint's run, if it logged returns)
 
 hydra:
+  help:
+    app_name: rip-eval
+    header: |
+      rip-eval: a policy (checkpoint, onnx, int8, c, baseline) over seeded episodes: Table III and steady-state metrics, plots (docs/evaluation.md).
+      rip-eval policy=checkpoint path=<run dir> | rip-eval policy=onnx path=export/reference/actor.onnx env=sim2real
+      Options are key=value overrides of the config below; groups choose a preset (group=option).
   run:
     dir: outputs/eval/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:

@@ -39,6 +39,12 @@ export:
   equalizations: [0.0, 0.25, 0.5, 0.75, 1.0]  # hidden-range equalization exponents tried; the best is kept
 
 hydra:
+  help:
+    app_name: rip-export
+    header: |
+      rip-export: a trained actor to ONNX, int8 and C for the firmware, with parity and closed-loop checks (docs/export.md).
+      rip-export checkpoint=<run dir or .pt> out=<dir>
+      Options are key=value overrides of the config below; groups choose a preset (group=option).
   output_subdir: null      # everything rip-export writes goes to `out`
   run:
     dir: .

@@ -35,6 +35,12 @@ motor_model: auto          # as the env: dynamic when the substep resolves L/R
 threads: 1                 # torch intra-op threads
 
 hydra:
+  help:
+    app_name: rip-sysid
+    header: |
+      rip-sysid: fit a plant file to excitation recordings of a rig (docs/sim2real.md).
+      rip-sysid recordings=[id.npz] name=my_rig
+      Options are key=value overrides of the config below; groups choose a preset (group=option).
   run:
     dir: outputs/sysid/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import tempfile
+import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -136,7 +137,13 @@ def check_writable(directory: Path) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="rip-hil", description=__doc__.splitlines()[0])
+    summary, examples = __doc__.split("\n\n")[:2]
+    parser = argparse.ArgumentParser(
+        prog="rip-hil",
+        description=" ".join(summary.split()).rstrip(":") + ".",
+        epilog="examples:\n" + examples,
+        formatter_class=argparse.RawDescriptionHelpFormatter,  # the examples keep their lines
+    )
     parser.add_argument("--episodes", type=whole_number, default=5)
     parser.add_argument("--seed", type=int, default=0, help="seed of the resets (the same resets as rip-eval's)")
     parser.add_argument("--steps", type=whole_number, default=None, help="steps per episode (default: the env's, 1000)")
@@ -154,7 +161,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--port", default=None,
                         help="run against firmware already running on this serial port or pyserial URL "
                              "(/dev/ttyACM0, socket://host:port) instead of booting QEMU")  # fmt: skip
-    parser.add_argument("--out", type=Path, default=Path("outputs/hil"), help="output directory")
+    parser.add_argument("--out", type=Path, default=Path("outputs/hil") / time.strftime("%Y-%m-%d/%H-%M-%S"),
+                        help="output directory (default: outputs/hil/<date>/<time>, a new one per run)")  # fmt: skip
     parser.add_argument("--record", type=Path, default=None,
                         help="also save the firmware's RECORD frames here (.npz, for rip-eval recording=)")  # fmt: skip
     parser.add_argument("--fault-demo", action="store_true", help="show the arm-limit fault path and exit")
