@@ -80,6 +80,7 @@ def step_result(run_dir: Path) -> dict:
         "frames": max(frames for frames, _ in success),
         "success": {name: judged(run_dir / "best.pt", name) for name in JUDGED},
     }
+    result |= {"machine": machine(), "date": today(), "commit": commit()}
     cached.write_text(json.dumps(result, indent=1))
     return result
 
@@ -91,7 +92,8 @@ def row(what: str, command: str, result: dict, max_frames: int) -> str:
         learned = f"first 100 % at {result['first_100_frames']:,} frames, {result['first_100_minutes']:.1f} min"
     ideal, realistic, stress = (f"{100 * result['success'][name]:.0f} %" for name in JUDGED)
     judged = f"best.pt: ideal {ideal}, realistic {realistic}, stress {stress}"
-    return f"| {what} | `{command}` | {learned}; {judged} | {machine()} | {today()} | {commit()} |"
+    where = f"{result['machine']} | {result['date']} | {result['commit']}"
+    return f"| {what} | `{command}` | {learned}; {judged} | {where} |"
 
 
 def main() -> None:
