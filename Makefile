@@ -26,7 +26,7 @@ train: $(STAMP)
 # firmware in QEMU on the realistic model. env.compile_dynamics only makes the env step faster.
 REFERENCE_RUN := export/reference/training_run
 reference: $(STAMP) toolchain
-	$(BIN)/rip-train seed=1 env.compile_dynamics=true hydra.run.dir=$(REFERENCE_RUN)
+	$(BIN)/rip-train seed=0 env.compile_dynamics=true hydra.run.dir=$(REFERENCE_RUN)
 	$(BIN)/rip-export checkpoint=$(REFERENCE_RUN) out=export/reference
 	$(BIN)/rip-eval policy=onnx path=export/reference/actor.onnx hydra.run.dir=export/reference/eval/onnx
 	$(BIN)/rip-eval policy=c path=export/reference/rip_policy_q8.c plots.animation=false \

@@ -23,7 +23,7 @@ from conditions import CONDITIONS, condition_summary
 from report import commit, machine, replace_block, today
 
 SMOOTHNESS = ("algo.smoothness_spatial_weight=1.0", "algo.smoothness_temporal_weight=0.1")
-AS_DEPLOYED = ("env=sim2real", "reward=balance", "algo.critic_privileged=true")
+AS_DEPLOYED = ("env=sim2real", "reward=gated", "algo.critic_privileged=true")
 # (what the step adds, its overrides); cumulative. Each of these is a default of rip-train's config.
 STEPS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("the paper preset (Table II, the seed's reward scale, ideal sensors)", ()),
@@ -36,7 +36,7 @@ STEPS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("+ 2 gradient steps per env step", ("collector.updates_per_frame=2",)),
     ("+ the averaged actor (tau 2.5e-4)", ("algo.actor_average_tau=2.5e-4",)),
     ("+ the smoothness penalties (spatial 1.0, temporal 0.1)", SMOOTHNESS),
-    ("+ trained as deployed: env=sim2real, reward=balance, privileged critics (rip-train's defaults)", AS_DEPLOYED),
+    ("+ trained as deployed: env=sim2real, reward=gated, privileged critics (rip-train's defaults)", AS_DEPLOYED),
 )
 JUDGED = ("ideal sensors, nominal plant", "realistic model (`env=sim2real`)",
           "stress test (`env=stress`: +-20 %, 2048 counts, 1 step delay)")  # fmt: skip

@@ -2,7 +2,7 @@
 #   rip-train plant=qube_servo2 algo=ddpg optim.actor_lr=3e-4 seed=3
 defaults:
   - plant: seed_rip
-  - reward: balance           # eq. 20 with balance costs that a critic resolves (conf/reward/balance.yaml)
+  - reward: gated             # eq. 20 with balance costs near upright that a critic resolves (conf/reward/gated.yaml)
   - env: sim2real           # train as deployed: the firmware's sensors, latency, a realistic uncertainty
   - algo: td3
   - collector: default
@@ -20,8 +20,8 @@ init_from_replay_buffer: false  # also start from that run's replay buffer (last
 train:                     # Table II: max 1000 episodes, window 10, stop at a window mean return
   max_episodes: 1000
   window: 10
-  stop_return: 450.0       # reward=balance (500 on reward=default, where it means what the seed's 860 means on
-                           # reward=seed_scale; docs/reward.md). The classical baseline scores 477 on balance
+  stop_return: 500.0       # reward=gated and reward=default, where it means what the seed's 860 means on
+                           # reward=seed_scale (450 on reward=balance; docs/reward.md)
   stop_success_rate: 1.0   # also stop once the deterministic actor succeeds on every evaluation episode
   max_frames: 250000       # a hard cap on environment steps (the realistic model rarely reaches 100 % sooner)
   eval_every_frames: 10000

@@ -1,6 +1,7 @@
 """The reward presets against the stopping rule that goes with them (window mean return, docs/reward.md).
 
-`reward=balance` (the training default) with `train.stop_return=450`, `reward=default` with 500, and
+`reward=gated` (the training default) and `reward=default` with `train.stop_return=500`, `reward=balance` with 450,
+and
 `reward=seed_scale` with the seed's own 860: in each, an episode that never swings up scores far below
 the stopping return and a paper-level swing-up (the classical baseline's 2.1 s) above it.
 """
@@ -16,7 +17,7 @@ from rip_torchrl.envs.factory import make_base_env
 from rip_torchrl.task.reward import RewardWeights
 from rip_torchrl.task.success import swing_up_success
 
-STOP_RETURN = {"balance": 450.0, "default": 500.0, "seed_scale": 860.0, "mathworks_qube": 860.0}
+STOP_RETURN = {"gated": 500.0, "balance": 450.0, "default": 500.0, "seed_scale": 860.0, "mathworks_qube": 860.0}
 EPISODE_STEPS = 1000
 PERIOD = 0.005
 
@@ -49,13 +50,13 @@ def test_mathworks_weights_cannot_reach_the_stopping_return_from_hanging():
     assert best_possible < STOP_RETURN["mathworks_qube"]
 
 
-@pytest.mark.parametrize("preset", ["balance", "default", "seed_scale"])
+@pytest.mark.parametrize("preset", ["gated", "balance", "default", "seed_scale"])
 def test_weights_leave_room_for_a_swing_up(preset):
     best_possible = EPISODE_STEPS * _weights(preset).baseline - _swing_up_cost_floor(_weights(preset))
     assert best_possible > STOP_RETURN[preset] + 100
 
 
-@pytest.mark.parametrize("preset", ["balance", "default", "seed_scale"])
+@pytest.mark.parametrize("preset", ["gated", "balance", "default", "seed_scale"])
 @pytest.mark.parametrize("policy", ["zero", "random"])
 def test_failures_score_far_below_the_stopping_return(preset, policy):
     generator = torch.Generator().manual_seed(0)
@@ -70,7 +71,7 @@ def test_failures_score_far_below_the_stopping_return(preset, policy):
     assert returns.max() < STOP_RETURN[preset] - 100
 
 
-@pytest.mark.parametrize("preset", ["balance", "default", "seed_scale"])
+@pytest.mark.parametrize("preset", ["gated", "balance", "default", "seed_scale"])
 def test_a_paper_level_swing_up_scores_above_the_stopping_return(preset):
     # The classical baseline swings up in ~2.1 s on seed_rip, the paper's TD3 in 2.24 s.
     controllers = []  # built once: its LQR design is a Riccati iteration
@@ -100,7 +101,7 @@ def test_default_crashing_the_arm_costs_more_than_hanging_for_ever():
     assert weights.termination < worst_hanging_step / (1 - gamma)
 
 
-def test_training_defaults_pair_the_balance_reward_with_its_stopping_return():
+def test_training_defaults_pair_the_gated_reward_with_its_stopping_return():
     cfg = compose_config()
-    assert cfg.train.stop_return == STOP_RETURN["balance"]
-    assert _weights("balance") == build_dataclass(RewardWeights, cfg.reward, "reward")
+    assert cfg.train.stop_return == STOP_RETURN["gated"]
+    assert _weights("gated") == build_dataclass(RewardWeights, cfg.reward, "reward")

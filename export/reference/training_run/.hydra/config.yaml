@@ -20,16 +20,19 @@ plant:
     rotor_inertia: 0.00013
     max_voltage: 24.0
 reward:
-  arm_angle: 0.5
+  arm_angle: 0.1
   pendulum_angle: 0.2
   arm_velocity: 0.001
   pendulum_velocity: 0.001
-  action: 0.05
-  action_change: 0.1
+  action: 0.01
+  action_change: 0.01
   baseline: 1.0
   baseline_arm_angle: 1.0471976
   baseline_arm_velocity: 30.0
   termination: -150.0
+  upright_arm_angle: 0.4
+  upright_action: 0.04
+  upright_action_change: 0.09
 env:
   period: 0.005
   episode_time: 5.0
@@ -127,12 +130,14 @@ optim:
 logger:
   backend: csv
   log_every_frames: 5000
-seed: 1
+seed: 0
 resume: null
+init_from: null
+init_from_replay_buffer: false
 train:
   max_episodes: 1000
   window: 10
-  stop_return: 500.0
+  stop_return: 500
   stop_success_rate: 1.0
   max_frames: 250000
   eval_every_frames: 10000
@@ -140,3 +145,4 @@ train:
   checkpoint_every_frames: 10000
   threads: 1
   compile_update: true
+  actor_hold_frames: 0

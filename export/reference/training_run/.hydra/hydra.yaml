@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: /tmp/exp/refC
+    dir: /tmp/exp/gate_s0
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -121,16 +121,20 @@ hydra:
   output_subdir: ${hydra_subdir_unless_resume:${resume}}
   overrides:
     hydra:
-    - hydra.run.dir=/tmp/exp/refC
+    - hydra.run.dir=/tmp/exp/gate_s0
     - hydra.mode=RUN
     task:
-    - seed=1
+    - seed=0
     - env.compile_dynamics=true
-    - train.max_frames=250000
+    - reward=default
+    - +reward.upright_arm_angle=0.4
+    - +reward.upright_action=0.04
+    - +reward.upright_action_change=0.09
+    - train.stop_return=500
   job:
     name: train
     chdir: null
-    override_dirname: env.compile_dynamics=true,seed=1,train.max_frames=250000
+    override_dirname: +reward.upright_action=0.04,+reward.upright_action_change=0.09,+reward.upright_arm_angle=0.4,env.compile_dynamics=true,reward=default,seed=0,train.stop_return=500
     id: ???
     num: ???
     config_name: config
@@ -144,18 +148,18 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/main
+    cwd: /tmp/w3
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /work/main/conf
+    - path: /tmp/w3/conf
       schema: file
       provider: main
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /tmp/exp/refC
+    output_dir: /tmp/exp/gate_s0
     choices:
       logger: csv
       optim: default
@@ -163,7 +167,7 @@ hydra:
       collector: default
       algo: td3
       env: sim2real
-      reward: balance
+      reward: default
       plant: seed_rip
       hydra/env: default
       hydra/callbacks: null
@@ -172,6 +176,6 @@ hydra:
       hydra/hydra_help: default
       hydra/help: default
       hydra/sweeper: basic
-      hydra/launcher: joblib
+      hydra/launcher: two_cores
       hydra/output: default
   verbose: false

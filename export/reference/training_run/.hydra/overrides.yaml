@@ -1,3 +1,7 @@
-- seed=1
+- seed=0
 - env.compile_dynamics=true
-- train.max_frames=250000
+- reward=default
+- +reward.upright_arm_angle=0.4
+- +reward.upright_action=0.04
+- +reward.upright_action_change=0.09
+- train.stop_return=500
