@@ -8,7 +8,7 @@ from setuptools import setup
 from setuptools.command.build_py import build_py
 
 ROOT = Path(__file__).resolve().parent
-# The folders rip_torchrl.resources.BUNDLED_FOLDERS names, with what of each is shipped.
+# The folders rip_torchrl/resources.py looks up in an installed package, with what of each is shipped.
 BUNDLED = {
     "conf": ("**/*.yaml",),
     "firmware": ("Makefile", "PROTOCOL.md", "core/*", "boards/**/*", "tests/*", "tools/*"),

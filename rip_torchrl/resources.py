@@ -15,10 +15,6 @@ from pathlib import Path
 PACKAGE_DIR = Path(__file__).resolve().parent
 _CHECKOUT_DIR = PACKAGE_DIR.parent
 BUNDLED_DIR = PACKAGE_DIR / "_bundled"
-BUNDLED_FOLDERS = ("conf", "firmware", "export/reference")
-"""The repository folders a wheel carries (setup.py copies these, the code below looks them up)."""
-
-
 IS_CHECKOUT = (_CHECKOUT_DIR / "pyproject.toml").is_file() and (_CHECKOUT_DIR / "firmware" / "Makefile").is_file()
 RESOURCE_ROOT = _CHECKOUT_DIR if IS_CHECKOUT else BUNDLED_DIR
 CONFIG_DIR = RESOURCE_ROOT / "conf"

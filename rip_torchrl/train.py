@@ -42,12 +42,18 @@ from tqdm import tqdm
 from rip_torchrl.config import CONFIG_DIR, ConfigError, build_dataclass
 from rip_torchrl.envs.factory import make_base_env, make_env
 from rip_torchrl.errors import RipError
-from rip_torchrl.evaluation.files import check_hydra_output_dirs, write_json
+from rip_torchrl.evaluation.files import run_hydra_cli, write_json
 from rip_torchrl.rl import checkpoint, fine_tune
 from rip_torchrl.rl.agents import AlgoConfig, critic_in_keys, make_exploration_policy
 from rip_torchrl.rl.learner import Learner, make_learner
 from rip_torchrl.rl.n_step import NStepTransitions
-from rip_torchrl.rl.run_directory import RunDirectoryError, RunLock, check_resume_overrides, truncate_csv_logs
+from rip_torchrl.rl.run_directory import (
+    RunDirectoryError,
+    RunLock,
+    check_resume_overrides,
+    saved_run_config,
+    truncate_csv_logs,
+)
 from rip_torchrl.rl.settings import CollectorConfig, Settings
 from rip_torchrl.task.reset import UprightCurriculum
 from rip_torchrl.task.success import swing_up_success
@@ -179,14 +185,16 @@ def run_directory(cfg: DictConfig) -> tuple[Path, DictConfig]:
     if not cfg.resume:
         return Path(HydraConfig.get().runtime.output_dir), cfg
     run_dir = Path(cfg.resume)
-    saved = run_dir / ".hydra" / "config.yaml"
-    if not saved.is_file():
-        raise RunDirectoryError(f"resume = {cfg.resume}: not a run directory ({saved} is missing)")
+    saved = saved_run_config(run_dir)
+    if saved is None:
+        raise RunDirectoryError(
+            f"resume = {cfg.resume}: not a run directory ({run_dir / '.hydra' / 'config.yaml'} is missing)"
+        )
     if not (run_dir / LAST_CHECKPOINT).is_file():
         raise RunDirectoryError(
             f"resume = {cfg.resume}: no {LAST_CHECKPOINT} there (the run never checkpointed); start a new run instead"
         )
-    resumed = OmegaConf.load(saved)
+    resumed = saved[0]
     overrides = [o for o in HydraConfig.get().overrides.task if not o.startswith(("resume=", "hydra."))]
     choices = OmegaConf.load(run_dir / ".hydra" / "hydra.yaml").hydra.runtime.choices
     check_resume_overrides(run_dir, overrides, resumed, choices)
@@ -380,7 +388,7 @@ class TrainingMeter:
         progress.episodes += int(finished.sum())
         from_seed_reset = (finished & ~started_upright).reshape(-1)
         progress.frames += batch.numel()
-        new_returns = batch["next", "episode_reward"].reshape(-1)[from_seed_reset].flatten().tolist()
+        new_returns = batch["next", "episode_reward"].reshape(-1)[from_seed_reset].tolist()
         self.returns_since_log.extend(new_returns)
         progress.recent_returns = (progress.recent_returns + new_returns)[-self.settings.train.window :]
 
@@ -492,12 +500,7 @@ def hydra_main(cfg: DictConfig) -> None:
 
 
 def main() -> None:
-    """The `rip-train` command: its output paths are checked before Hydra creates them."""
-    try:
-        check_hydra_output_dirs(sys.argv[1:])
-    except RipError as error:
-        raise SystemExit(f"rip-train: error: {error}") from None
-    hydra_main()
+    run_hydra_cli("rip-train", hydra_main)
 
 
 if __name__ == "__main__":

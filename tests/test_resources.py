@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from rip_torchrl.resources import BUNDLED_FOLDERS, IS_CHECKOUT, RESOURCE_ROOT
+from rip_torchrl.resources import CONFIG_DIR, FIRMWARE_DIR, IS_CHECKOUT, REFERENCE_POLICY_DIR, RESOURCE_ROOT
 
 ROOT = Path(__file__).resolve().parents[1]
 TIMEOUT = 600  # s: a guard against a hung build, not a measurement
@@ -20,8 +20,11 @@ TIMEOUT = 600  # s: a guard against a hung build, not a measurement
 
 def test_a_checkout_reads_its_own_folders() -> None:
     assert IS_CHECKOUT and RESOURCE_ROOT == ROOT
-    for folder in BUNDLED_FOLDERS:
-        assert (ROOT / folder).is_dir()
+    assert (CONFIG_DIR, FIRMWARE_DIR, REFERENCE_POLICY_DIR) == (
+        ROOT / "conf",
+        ROOT / "firmware",
+        ROOT / "export/reference",
+    )
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,6 @@ Writes to the Hydra run dir: `metrics.json`, `trajectories.png`, `swing_up.gif`,
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,7 +26,7 @@ from rip_torchrl.config import CONFIG_DIR, build_dataclass, compose_config
 from rip_torchrl.envs.factory import make_env
 from rip_torchrl.errors import RipError
 from rip_torchrl.evaluation import plots, robustness
-from rip_torchrl.evaluation.files import check_hydra_output_dirs, write_json
+from rip_torchrl.evaluation.files import run_hydra_cli, write_json
 from rip_torchrl.evaluation.metrics import aggregate
 from rip_torchrl.evaluation.policies import load_policy
 from rip_torchrl.evaluation.recording import Recording
@@ -182,12 +181,7 @@ def hydra_main(cfg: DictConfig) -> None:
 
 
 def main() -> None:
-    """The `rip-eval` command: its output paths are checked before Hydra creates them."""
-    try:
-        check_hydra_output_dirs(sys.argv[1:])
-    except RipError as error:
-        raise SystemExit(f"rip-eval: error: {error}") from None
-    hydra_main()
+    run_hydra_cli("rip-eval", hydra_main)
 
 
 if __name__ == "__main__":

@@ -10,8 +10,9 @@ import json
 import math
 import os
 import shutil
+import sys
 import tempfile
-from collections.abc import Collection, Iterator, Sequence
+from collections.abc import Callable, Collection, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -159,12 +160,12 @@ class OutputError(RipError, OSError):
     """An output path that cannot be written."""
 
 
-def check_can_write(path: Path, what: str, directory: bool = True) -> None:
+def check_can_write(path: Path, what: str) -> None:
     """OutputError (one line naming `what` and the reason) unless `path` can be created or replaced: the
     nearest existing folder at or above its parent is a writable directory. Checked before the work, so
     a bad output path costs no run."""
     path = Path(path).absolute()
-    if directory and path.exists() and not path.is_dir():
+    if path.exists() and not path.is_dir():
         raise OutputError(f"{what} = {path}: exists and is not a directory")
     folder = path.parent
     while not folder.exists():
@@ -175,6 +176,15 @@ def check_can_write(path: Path, what: str, directory: bool = True) -> None:
         tempfile.TemporaryDirectory(dir=folder, prefix=".rip_write_check_").cleanup()
     except OSError as error:
         raise OutputError(f"{what} = {path}: cannot write there ({folder}: {error.strerror})") from None
+
+
+def run_hydra_cli(tool: str, hydra_main: Callable[[], None]) -> None:
+    """Run a Hydra app's decorated main as the `tool` command, its output directories checked first."""
+    try:
+        check_hydra_output_dirs(sys.argv[1:])
+    except RipError as error:
+        raise SystemExit(f"{tool}: error: {error}") from None
+    hydra_main()
 
 
 def check_hydra_output_dirs(argv: Sequence[str]) -> None:

@@ -14,7 +14,6 @@ import csv
 import hashlib
 import json
 import math
-import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -36,7 +35,7 @@ from rip_torchrl.evaluation.files import (
     atomic_directory,
     atomic_path,
     check_can_write,
-    check_hydra_output_dirs,
+    run_hydra_cli,
     write_json,
     write_text,
 )
@@ -441,12 +440,7 @@ def hydra_main(cfg: DictConfig) -> None:
 
 
 def main() -> None:
-    """The `rip-export` command: its output paths are checked before Hydra creates them."""
-    try:
-        check_hydra_output_dirs(sys.argv[1:])
-    except RipError as error:
-        raise SystemExit(f"rip-export: error: {error}") from None
-    hydra_main()
+    run_hydra_cli("rip-export", hydra_main)
 
 
 if __name__ == "__main__":

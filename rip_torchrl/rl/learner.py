@@ -101,10 +101,8 @@ def make_learner(settings: Settings, action_spec: TensorSpec, initial: fine_tune
     """A fresh learner, or one that starts from `initial` (init_from: a whole agent, or an actor alone)."""
     if initial is None:
         return Learner(settings, action_spec)
-    if not initial.full:
-        learner = Learner(settings, action_spec, initial.state["actor"], initial.path)
-        learner.load_average(initial.state["actor"])
-        return learner
+    if not initial.full:  # the average starts at the loaded actor
+        return Learner(settings, action_spec, initial.state["actor"], initial.path)
     learner = Learner(settings, action_spec)
     learner.load_agent_state(initial.state, fine_tuning_from=initial.path)
     return learner

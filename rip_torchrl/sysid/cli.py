@@ -10,7 +10,6 @@ as `hydra.searchpath=[file://<run dir>/identified] plant=<name>`. docs/sim2real.
 
 from __future__ import annotations
 
-import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
@@ -23,7 +22,7 @@ from omegaconf import DictConfig
 
 from rip_torchrl.config import CONFIG_DIR, build_dataclass, compose_config, to_mapping
 from rip_torchrl.errors import RipError
-from rip_torchrl.evaluation.files import atomic_directory, check_hydra_output_dirs
+from rip_torchrl.evaluation.files import atomic_directory, run_hydra_cli
 from rip_torchrl.plant.params import plant_from_mapping
 from rip_torchrl.sysid import data, report
 from rip_torchrl.sysid.fit import FitSettings, estimate_states, fit, pendulum_sign_errors
@@ -135,12 +134,7 @@ def hydra_main(cfg: DictConfig) -> None:
 
 
 def main() -> None:
-    """The `rip-sysid` command: its output paths are checked before Hydra creates them."""
-    try:
-        check_hydra_output_dirs(sys.argv[1:])
-    except RipError as error:
-        raise SystemExit(f"rip-sysid: error: {error}") from None
-    hydra_main()
+    run_hydra_cli("rip-sysid", hydra_main)
 
 
 if __name__ == "__main__":
