@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rip_torchrl.export.quantize import (
+from rip_torchrl.export.int8.scheme import (
     ACTION_CODE_MAX,
     OUTPUT_CODE_MAX,
     TANH_STEP_BITS,
@@ -211,7 +211,7 @@ def _int8_tables(model: QuantizedMLP, constants: PolicyConstants) -> str:
             f"{'/'.join(str(layer.weight_bits) for layer in model.layers)}-bit weights (layer by layer),\n"
             f" * {model.activation_bits}-bit hidden activations, int32 multiplier + shift requantization "
             "(CMSIS-NN single rounding),\n"
-            " * Q3.12 output through a Q15 tanh table. Bit-exact with rip_torchrl.export.quantize.QuantizedMLP.act.",
+            " * Q3.12 output through a Q15 tanh table. Bit-exact with rip_torchrl.export.int8.scheme.QuantizedMLP.act.",
         ),
         f'#include "{HEADER_NAME}"\n',
         "#include <stdint.h>\n",

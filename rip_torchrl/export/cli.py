@@ -41,8 +41,10 @@ from rip_torchrl.evaluation.files import (
 )
 from rip_torchrl.evaluation.policies import ArrayPolicy, Policy
 from rip_torchrl.export import c_codegen
+from rip_torchrl.export.int8.calibration import calibrate
+from rip_torchrl.export.int8.qdq import qdq_onnx
+from rip_torchrl.export.int8.scheme import HIDDEN_CODES, QuantizedMLP
 from rip_torchrl.export.onnx_export import MIN_OPSET, export_float_onnx
-from rip_torchrl.export.quantize import HIDDEN_CODES, QuantizedMLP, calibrate, qdq_onnx
 from rip_torchrl.export.rollouts import closed_loop_observations, closed_loop_summary, matches_reference
 from rip_torchrl.export.runtime import INT8_MODEL_NAME, CActor, Int8Actor, OnnxActor
 from rip_torchrl.export.source import ActorSource, load_actor_source

@@ -24,7 +24,7 @@ import onnxruntime
 
 from rip_torchrl.errors import RipError
 from rip_torchrl.export.c_codegen import HEADER_NAME
-from rip_torchrl.export.quantize import QuantizedMLP
+from rip_torchrl.export.int8.scheme import QuantizedMLP
 from rip_torchrl.export.toolchain import HOST_FLAGS, build_shared_library
 from rip_torchrl.interface.observation import OBSERVATION_DIM
 
