@@ -21,8 +21,8 @@ from rip_torchrl.export.c_codegen import (
     render_float_source,
     render_header,
 )
+from rip_torchrl.export.int8.calibration import quantize_mlp
 from rip_torchrl.export.onnx_export import export_float_onnx
-from rip_torchrl.export.quantize import quantize_mlp
 from rip_torchrl.export.source import load_actor_source
 from rip_torchrl.rl.checkpoint import atomic_save
 
