@@ -35,7 +35,7 @@ from tensordict import TensorDictBase
 from torch import Tensor
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.envs import ExplorationType, InitTracker, RewardSum, TransformedEnv, set_exploration_type
+from torchrl.envs import InitTracker, RewardSum, TransformedEnv
 from torchrl.record.loggers import CSVLogger, Logger, TensorboardLogger
 from tqdm import tqdm
 
@@ -43,6 +43,8 @@ from rip_torchrl.config import CONFIG_DIR, ConfigError, build_dataclass
 from rip_torchrl.envs.factory import make_base_env, make_env
 from rip_torchrl.errors import RipError, quiet_on_broken_pipe
 from rip_torchrl.evaluation.files import run_hydra_cli, write_json
+from rip_torchrl.evaluation.policies import ActorPolicy
+from rip_torchrl.evaluation.rollout import run_episodes
 from rip_torchrl.rl import checkpoint, fine_tune
 from rip_torchrl.rl.agents import AlgoConfig, critic_in_keys, make_exploration_policy
 from rip_torchrl.rl.learner import Learner, make_learner
@@ -56,7 +58,6 @@ from rip_torchrl.rl.run_directory import (
 )
 from rip_torchrl.rl.settings import CollectorConfig, Settings
 from rip_torchrl.task.reset import UprightCurriculum
-from rip_torchrl.task.success import swing_up_success
 
 # What the losses read; everything else the env emits stays out of the buffer.
 TRANSITION_KEYS = (
@@ -158,17 +159,11 @@ def make_logger(settings: Settings, run_dir: Path) -> Logger:
 
 
 def evaluate(env: TransformedEnv, actor, seed: int) -> tuple[float, float]:
-    """(mean return, success rate) of the deterministic actor, one episode per env row, from seeded resets."""
-    env.set_seed(seed)
-    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-        rollout = env.rollout(env.base_env.max_steps, actor, break_when_any_done=False)
-    # After a termination the rollout continues from a fresh reset; count rewards up to the first done.
-    done = rollout["next", "done"].squeeze(-1)
-    alive = torch.cumsum(done.int(), dim=-1) - done.int() == 0
-    returns = (rollout["next", "reward"].squeeze(-1) * alive).sum(-1)
-    terminated = (rollout["next", "terminated"].squeeze(-1) & alive).any(-1)
-    success = swing_up_success(rollout["next", "state"], env.base_env.plant.arm.limit) & ~terminated
-    return returns.mean().item(), success.float().mean().item()
+    """(mean return, success rate) of the deterministic actor, one episode per env row, from seeded resets;
+    success is rip-eval's rule (`evaluation.metrics.episode_metrics`: held from the swing-up to the end)."""
+    trajectories = run_episodes(env, ActorPolicy(actor, "the averaged actor"), seed)
+    success = trajectories.metrics(env.base_env.plant.arm.limit)["success"]
+    return trajectories.returns.mean().item(), success.float().mean().item()
 
 
 def next_multiple(frames: int, every: int) -> int:

@@ -21,7 +21,8 @@ class Trajectories:
     observations [N, T, 7]: what the policy read at step k (eq. 16, from the sensors);
     actions [N, T]: its normalized action; voltages [N, T]: the voltage applied during step k (V);
     valid [N, T+1]: the states that belong to the episode;
-    terminated [N]: the episode ended early because the arm left its hardware travel.
+    terminated [N]: the episode ended early because the arm left its hardware travel;
+    rewards [N, T]: the env's reward of step k (None where no env computed one: recordings, HIL).
     """
 
     period: float
@@ -31,6 +32,14 @@ class Trajectories:
     voltages: Tensor
     valid: Tensor
     terminated: Tensor
+    rewards: Tensor | None = None
+
+    @property
+    def returns(self) -> Tensor:
+        """[N]: each episode's return, its rewards up to the step that ended it."""
+        if self.rewards is None:
+            raise ValueError("these trajectories carry no rewards (a recording or a HIL run)")
+        return (self.rewards * self.valid[:, 1:]).sum(-1)
 
     @property
     def time(self) -> Tensor:
@@ -72,4 +81,5 @@ def run_episodes(env: TransformedEnv, policy: Policy, seed: int) -> Trajectories
         voltages=rollout["next", "voltage"].squeeze(-1),
         valid=valid,
         terminated=terminated,
+        rewards=rollout["next", "reward"].squeeze(-1),
     )

@@ -15,11 +15,14 @@ from tensordict import TensorDict
 
 from rip_torchrl.config import build_dataclass, compose_config
 from rip_torchrl.envs.factory import make_env
-from rip_torchrl.resources import PLANT_CONFIG_DIR
+from rip_torchrl.evaluation import cli as rip_eval
+from rip_torchrl.evaluation.policies import load_policy
+from rip_torchrl.resources import PLANT_CONFIG_DIR, REFERENCE_POLICY_DIR
 from rip_torchrl.rl import checkpoint
 from rip_torchrl.rl.agents import AlgoConfig, make_actor, make_critic, make_loss
-from rip_torchrl.train import make_training_env
+from rip_torchrl.train import evaluate, make_training_env
 
+NO_PLOTS = ["plots.trajectories=false", "plots.animation=false"]
 TINY = [
     "collector.num_envs=4",
     "collector.frames_per_batch=32",
@@ -325,3 +328,17 @@ def test_init_from_a_missing_or_mismatched_agent_is_one_line(tmp_path_factory, o
     assert result.stderr.strip().splitlines()[-1].startswith("rip-train: error: " + message.format(tmp=tmp))
     assert "Traceback" not in result.stderr
     assert not (tmp / "run").exists()
+
+
+def test_the_training_evaluation_scores_an_actor_as_rip_eval_does(tmp_path):
+    """rip-train's evaluation (the averaged actor, seeded resets of the training's env) gives the success rate
+    `rip-eval` gives the same actor on the same resets: one rule, held from the swing-up to the end."""
+    best = REFERENCE_POLICY_DIR / "training_run" / "best.pt"
+    env = make_env(compose_config(["env=sim2real"]), batch_size=(20,))
+    eval_return, success = evaluate(env, load_policy("checkpoint", best, env).actor, seed=7)
+    overrides = ["policy=checkpoint", f"path={best}", "env=sim2real", "episodes=20", "seed=7"]
+    summary = rip_eval.evaluate(rip_eval.compose_eval_config([*overrides, *NO_PLOTS]), tmp_path)
+    rate = summary["success"]["rate"]
+    print(f"training evaluation: success {success:.2f}, return {eval_return:.1f}; rip-eval: {rate:.2f}")
+    assert success == pytest.approx(rate)
+    assert 0.5 < success < 1.0, "the reference fails a few realistic resets: both rules are exercised"
