@@ -24,7 +24,7 @@ import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import hydra
@@ -118,6 +118,8 @@ def make_training_env(cfg: DictConfig, num_envs: int, seed: int) -> TransformedE
         collector.upright_start_arm_velocity,
         collector.upright_start_pendulum_velocity,
     )
+    if collector.edge_weighted_randomization:
+        env.base_env.randomization = replace(env.base_env.randomization, edge_weighted=True)
     env.append_transform(RewardSum())
     env.append_transform(InitTracker())
     return env

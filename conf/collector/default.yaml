@@ -21,3 +21,6 @@ upright_start_pendulum_angle: [-0.3, 0.3]
 # frames on seeds 0/1/2 (at rest: 95k/80k/125k; BENCHMARKS.md). [0.0, 0.0] starts them at rest.
 upright_start_arm_velocity: [-4.0, 4.0]
 upright_start_pendulum_velocity: [-4.0, 4.0]
+# The training envs draw the realistic model's parameter offsets from the arcsine law on the same ranges
+# (more of the range's ends, where the failures are); the evaluation keeps env.randomization's uniform law.
+edge_weighted_randomization: false

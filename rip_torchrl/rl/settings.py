@@ -23,6 +23,8 @@ class CollectorConfig:
     upright_start_pendulum_velocity: tuple[float, float] = (0.0, 0.0)
     # torch.compile the training envs' RK4 period (env.compile_dynamics for them alone); old configs lack it.
     compile_dynamics: bool = False
+    # The training envs draw env.randomization's offsets from the arcsine law (DomainRandomization.edge_weighted).
+    edge_weighted_randomization: bool = False
 
     def __post_init__(self) -> None:
         if self.num_envs < 1 or self.frames_per_batch % self.num_envs:

@@ -14,14 +14,18 @@ from rip_torchrl.plant.dynamics import PHYSICAL_KEYS
 
 @dataclass(frozen=True)
 class DomainRandomization:
-    """Each episode scales every physical parameter by 1 + U(-r, r).
+    """Each episode scales every physical parameter by 1 + r (2 u - 1), u ~ U(0, 1).
 
     relative_range: r for every key of `PHYSICAL_KEYS` (0 = off);
-    per_parameter: overrides by dotted key, e.g. {"pendulum.mass": 0.3}.
+    per_parameter: overrides by dotted key, e.g. {"pendulum.mass": 0.3};
+    edge_weighted: u ~ Beta(1/2, 1/2) instead (the arcsine law, from the same single draw per
+    parameter: u = (1 - cos(pi U)) / 2): the same range, a third of the draws in each outer
+    quarter instead of a quarter, for training where the failures sit at the ends of the ranges.
     """
 
     relative_range: float = 0.0
     per_parameter: Mapping[str, float] = field(default_factory=dict)
+    edge_weighted: bool = False
 
     def __post_init__(self) -> None:
         for key, value in {"relative_range": self.relative_range, **self.per_parameter}.items():
@@ -45,5 +49,6 @@ class DomainRandomization:
     def sample(self, nominal: Tensor, shape: torch.Size, generator: torch.Generator) -> Tensor:
         """Physical parameter vectors [*shape, P] around `nominal` [P]."""
         uniform = torch.rand((*shape, len(PHYSICAL_KEYS)), generator=generator, dtype=torch.float64)
-        scale = 1.0 + self.ranges * (2.0 * uniform - 1.0)
+        unit = -torch.cos(math.pi * uniform) if self.edge_weighted else 2.0 * uniform - 1.0  # in [-1, 1]
+        scale = 1.0 + self.ranges * unit
         return nominal.to(torch.float64) * scale

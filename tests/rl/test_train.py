@@ -342,3 +342,9 @@ def test_the_training_evaluation_scores_an_actor_as_rip_eval_does(tmp_path):
     print(f"training evaluation: success {success:.2f}, return {eval_return:.1f}; rip-eval: {rate:.2f}")
     assert success == pytest.approx(rate)
     assert 0.5 < success < 1.0, "the reference fails a few realistic resets: both rules are exercised"
+
+
+def test_edge_weighted_randomization_changes_the_training_envs_alone():
+    cfg = compose_config(["collector.edge_weighted_randomization=true", "collector.compile_dynamics=false"])
+    assert make_training_env(cfg, num_envs=2, seed=0).base_env.randomization.edge_weighted
+    assert not make_env(cfg, batch_size=(2,)).base_env.randomization.edge_weighted, "evaluation: the uniform law"

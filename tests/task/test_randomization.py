@@ -1,0 +1,45 @@
+"""Per-episode domain randomization (`task/randomization.py`): the ranges, and the edge-weighted law."""
+
+import math
+
+import torch
+
+from rip_torchrl.plant.dynamics import PHYSICAL_KEYS
+from rip_torchrl.task.randomization import DomainRandomization
+
+NOMINAL = torch.arange(1, len(PHYSICAL_KEYS) + 1, dtype=torch.float64)
+
+
+def _relative_offsets(randomization: DomainRandomization, draws: int = 200_000) -> torch.Tensor:
+    generator = torch.Generator().manual_seed(0)
+    return randomization.sample(NOMINAL, torch.Size([draws]), generator) / NOMINAL - 1.0
+
+
+def test_every_parameter_stays_within_its_range_and_per_parameter_overrides_it():
+    offsets = _relative_offsets(DomainRandomization(relative_range=0.2, per_parameter={"pendulum.damping": 0.8}))
+    damping = PHYSICAL_KEYS.index("pendulum.damping")
+    limits = torch.full((len(PHYSICAL_KEYS),), 0.2, dtype=torch.float64)
+    limits[damping] = 0.8
+    assert torch.all(offsets.abs() <= limits)
+    assert torch.allclose(offsets.abs().amax(0), limits, rtol=1e-3)
+
+
+def test_the_edge_weighted_law_puts_a_third_of_the_draws_in_each_outer_quarter_of_the_same_range():
+    uniform = _relative_offsets(DomainRandomization(relative_range=0.2))
+    edges = _relative_offsets(DomainRandomization(relative_range=0.2, edge_weighted=True))
+    assert torch.all(edges.abs() <= 0.2)
+    top_quarter = lambda offsets: (offsets > 0.1).double().mean().item()  # noqa: E731
+    assert math.isclose(top_quarter(uniform), 0.25, abs_tol=0.005)
+    assert math.isclose(top_quarter(edges), 1 / 3, abs_tol=0.005)  # arcsine law: 1 - (2/pi) asin(sqrt(3/4))
+    assert math.isclose(edges.mean().item(), 0.0, abs_tol=1e-3), "both laws are centred on the nominal plant"
+
+
+def test_the_edge_weighted_law_draws_as_many_numbers_as_the_uniform_one():
+    """The switch changes the law, not the random stream: what is drawn after the parameters (the initial
+    states, the latency) stays the same."""
+    states = []
+    for edge_weighted in (False, True):
+        generator = torch.Generator().manual_seed(3)
+        DomainRandomization(relative_range=0.2, edge_weighted=edge_weighted).sample(NOMINAL, torch.Size([8]), generator)
+        states.append(torch.rand(4, generator=generator))
+    assert torch.equal(*states)
