@@ -74,7 +74,6 @@ bench-sim: $(STAMP)
 
 # ~1 h: TD3 on 3 seeds, DDPG and SAC to 100k frames, then throughput against Stable-Baselines3.
 bench-train: $(STAMP)
-	$(BIN)/pip install --quiet 'stable-baselines3>=2.3'
 	$(BIN)/python benchmarks/bench_train.py all --update BENCHMARKS.md
 
 clean:
