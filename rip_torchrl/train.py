@@ -45,6 +45,7 @@ from rip_torchrl.errors import RipError, quiet_on_broken_pipe
 from rip_torchrl.evaluation.files import run_hydra_cli, write_json
 from rip_torchrl.evaluation.policies import ActorPolicy
 from rip_torchrl.evaluation.rollout import run_episodes
+from rip_torchrl.processes import end_with_launcher
 from rip_torchrl.rl import checkpoint, fine_tune
 from rip_torchrl.rl.agents import AlgoConfig, critic_in_keys, make_exploration_policy
 from rip_torchrl.rl.learner import Learner, make_learner
@@ -489,6 +490,7 @@ def run_summary(reason: str, progress: Progress) -> dict:
 
 @hydra.main(config_path=str(CONFIG_DIR), config_name="config", version_base="1.3")
 def hydra_main(cfg: DictConfig) -> None:
+    end_with_launcher()
     try:
         train(cfg)
     except RipError as error:

@@ -34,6 +34,7 @@ from rip_torchrl.evaluation.recording import Recording
 from rip_torchrl.evaluation.report import format_table, metrics_payload
 from rip_torchrl.evaluation.rollout import Trajectories, run_episodes
 from rip_torchrl.plant.params import PlantParams
+from rip_torchrl.processes import end_with_launcher
 from rip_torchrl.rl.run_directory import adopt_the_trained_plant
 
 
@@ -173,6 +174,7 @@ def _plot(
 
 @hydra.main(config_path=str(CONFIG_DIR), config_name="eval", version_base="1.3")
 def hydra_main(cfg: DictConfig) -> None:
+    end_with_launcher()
     try:
         settings = EvalConfig.from_config(cfg)  # the policy kind, inferred from the path if not given
         if settings.policy == "checkpoint" and settings.path is not None:

@@ -18,6 +18,7 @@ from typing import Any
 
 from rip_torchrl.config import dashed_options_as_overrides, plant_file_overrides
 from rip_torchrl.errors import RipError
+from rip_torchrl.processes import mark_launcher
 
 _AT_FDCWD = -100
 _RENAME_EXCHANGE = 2
@@ -182,7 +183,9 @@ def check_can_write(path: Path, what: str) -> None:
 def run_hydra_cli(tool: str, hydra_main: Callable[[], None]) -> None:
     """Run a Hydra app's decorated main as the `tool` command, its output directories checked first and a
     `plant=<file>.yaml` made a plant Hydra can select (`config.plant_file_overrides`) and `--seed 3` read as
-    `seed=3` (`config.dashed_options_as_overrides`)."""
+    `seed=3` (`config.dashed_options_as_overrides`). Multirun workers end with this process
+    (`processes.end_with_launcher`, which each tool's Hydra task calls first)."""
+    mark_launcher()
     try:
         sys.argv[1:] = plant_file_overrides(dashed_options_as_overrides(sys.argv[1:], tool))
         check_hydra_output_dirs(sys.argv[1:])

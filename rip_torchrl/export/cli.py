@@ -51,6 +51,7 @@ from rip_torchrl.export.source import ActorSource, load_actor_source
 from rip_torchrl.export.toolchain import cortex_m4_footprint
 from rip_torchrl.interface.manifest import MANIFEST_NAME, sha256_of
 from rip_torchrl.interface.observation import OBSERVATION_KEYS
+from rip_torchrl.processes import end_with_launcher
 from rip_torchrl.rl.run_directory import adopt_the_trained_plant
 
 FLOAT_ONNX_NAME = "actor.onnx"
@@ -451,6 +452,7 @@ def check_out_per_job(overrides: Sequence[str], multirun: bool) -> None:
 
 @hydra.main(config_path=str(CONFIG_DIR), config_name="export", version_base="1.3")
 def hydra_main(cfg: DictConfig) -> None:
+    end_with_launcher()
     try:
         hydra_config = HydraConfig.get()
         check_out_per_job(hydra_config.overrides.task, hydra_config.mode == RunMode.MULTIRUN)

@@ -10,35 +10,21 @@ firmware then depend on the code, not on how busy this machine is.
 
 from __future__ import annotations
 
-import ctypes
 import shutil
-import signal
 import socket
 import subprocess
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from rip_torchrl.hil.link import LinkError, SerialLink
 from rip_torchrl.hil.protocol import Ready
+from rip_torchrl.processes import die_with_parent
 
 # board -> (QEMU machine, index of the firmware's UART among the machine's serial ports: netduinoplus2's
 # first is USART1, the board talks on USART2)
 MACHINES = {"qemu": ("mps2-an386", 0), "stm32f4": ("netduinoplus2", 1)}
 QEMU_BINARY = "qemu-system-arm"
 READY_TIMEOUT = 30.0  # s of wall clock: a guard against a firmware that never boots
-_LINUX = sys.platform.startswith("linux")
-
-
-_PR_SET_PDEATHSIG = 1
-
-
-def _die_with_parent() -> None:
-    """In the child before exec (Linux): SIGKILL it when the process that started it dies, so a host killed
-    by SIGKILL or SIGTERM never leaves an emulator running (or a firmware in RUN for a later host)."""
-    libc = ctypes.CDLL(None, use_errno=True)
-    if libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) != 0:
-        raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
 
 
 def free_tcp_port() -> int:
@@ -90,7 +76,7 @@ class QemuFirmware:
             stdin=subprocess.DEVNULL,
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
-            preexec_fn=_die_with_parent if _LINUX else None,
+            preexec_fn=die_with_parent,  # a killed host leaves no emulator running (or a firmware in RUN)
         )
         try:
             self.link = SerialLink.open(f"socket://127.0.0.1:{self.port}", connect_timeout=READY_TIMEOUT)

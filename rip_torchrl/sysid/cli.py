@@ -23,6 +23,7 @@ from omegaconf import DictConfig
 from rip_torchrl.config import CONFIG_DIR, build_dataclass, compose_config, plant_of, to_mapping
 from rip_torchrl.errors import RipError, quiet_on_broken_pipe
 from rip_torchrl.evaluation.files import atomic_directory, run_hydra_cli
+from rip_torchrl.processes import end_with_launcher
 from rip_torchrl.sysid import data, report
 from rip_torchrl.sysid.fit import FitSettings, estimate_states, fit, pendulum_sign_errors
 from rip_torchrl.sysid.model import PlantModel
@@ -123,6 +124,7 @@ def identify(cfg: DictConfig, out: Path) -> Path:
 
 @hydra.main(config_path=str(CONFIG_DIR), config_name="sysid", version_base="1.3")
 def hydra_main(cfg: DictConfig) -> None:
+    end_with_launcher()
     try:
         path = identify(cfg, Path(HydraConfig.get().runtime.output_dir))
     except RipError as error:
