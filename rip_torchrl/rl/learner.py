@@ -9,14 +9,15 @@ writer and reader of what a checkpoint holds of it (`rl/checkpoint.py` writes th
 
 from __future__ import annotations
 
-import inspect
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from torch import Tensor
+from torch.optim.adam import adam
+from torch.optim.optimizer import _get_scalar_dtype
 from torchrl.data import TensorSpec
 
 from rip_torchrl.rl import fine_tune
@@ -118,62 +119,117 @@ def make_update(loss, actor_optimizer, critic_optimizer, critic_keys: tuple[str,
     `critic_keys` terms, which is all a step without the actor needs. `actor_penalty(sample)` (the
     smoothness terms) is added to the actor's loss and logged as `loss_smoothness`.
 
-    TorchRL's losses detach the critic inside the actor loss and the actor
-    inside the critic target, so one backward pass gives each network its own
-    gradient; stepping before the second backward would invalidate the graph.
-    With `compile_update` the whole step (losses, backward, clipping, Adam)
-    goes through torch.compile: the networks are tiny, so Python and
-    tensordict overhead, not arithmetic, set the speed. Dynamo splits it at
-    `backward()` into two graphs, and each piece costs a guarded cache lookup;
-    `_in_graph_step` keeps the optimizer steps from splitting it further.
+    TorchRL's losses detach the critic inside the actor loss and the actor inside the critic target, so
+    the gradient of the sum gives each network its own; stepping before the gradient is complete would
+    invalidate it. The losses are TorchRL's modules in both forms of the step:
+    - eager (`compile_update` false): `backward()` of the summed terms, as TorchRL's examples do;
+    - compiled: the networks are tiny, so Python, tensordict and autograd-engine overhead, not arithmetic,
+      set the speed. `torch.func.grad` of the same loss modules, run on their parameters swapped in as one
+      TensorDict (`TensorDict.to_module`), puts the forward and backward passes, the clipping and both Adam
+      steps in one graph under `torch.compile` (a `backward()` splits it into pieces with a cache lookup
+      each, and runs the backward through the autograd engine): ~1.5x faster per update (BENCHMARKS.md), the
+      same arithmetic (tests/rl/test_update.py compares it with the eager step for td3, ddpg and sac).
     """
     critic_params = [p for group in critic_optimizer.param_groups for p in group["params"]]
     actor_params = [p for group in actor_optimizer.param_groups for p in group["params"]]
-    all_params = critic_params + actor_params
-    step_critics, step_actor = (
-        (_in_graph_step(critic_optimizer), _in_graph_step(actor_optimizer))
-        if compile_update
-        else (critic_optimizer.step, actor_optimizer.step)
-    )
 
-    def update(sample: TensorDictBase, update_actor: bool) -> dict[str, Tensor]:
-        if update_actor:
-            loss_values = loss(sample)
-            logged = {key: loss_values[key] for key in (*critic_keys, "loss_actor")}
-        else:
-            logged = critic_loss(sample)
-        if update_actor and actor_penalty is not None:
-            logged["loss_smoothness"] = actor_penalty(sample)
-        total = sum(logged.values())
-        for parameter in all_params:  # Optimizer.zero_grad is not traced: it would split the graph twice more
-            parameter.grad = None
-        total.backward()
-        torch.nn.utils.clip_grad_norm_(critic_params, grad_clip)
-        step_critics()
-        if update_actor:
-            torch.nn.utils.clip_grad_norm_(actor_params, grad_clip)
-            step_actor()
-        return {key: value.detach() for key, value in logged.items()}
+    def loss_terms(sample: TensorDictBase, update_actor: bool, act: Callable[[Tensor], Tensor] | None = None):
+        """The logged terms; the penalty evaluates the actor as `act` if given (else its own module)."""
+        if not update_actor:
+            return critic_loss(sample)
+        values = loss(sample)
+        logged = {key: values[key] for key in (*critic_keys, "loss_actor")}
+        if actor_penalty is not None:
+            logged["loss_smoothness"] = actor_penalty(sample) if act is None else actor_penalty(sample, act)
+        return logged
 
     if not compile_update:
-        return update
+
+        def eager_update(sample: TensorDictBase, update_actor: bool) -> dict[str, Tensor]:
+            logged = loss_terms(sample, update_actor)
+            actor_optimizer.zero_grad(set_to_none=True)
+            critic_optimizer.zero_grad(set_to_none=True)
+            sum(logged.values()).backward()
+            torch.nn.utils.clip_grad_norm_(critic_params, grad_clip)
+            critic_optimizer.step()
+            if update_actor:
+                torch.nn.utils.clip_grad_norm_(actor_params, grad_clip)
+                actor_optimizer.step()
+            return {key: value.detach() for key, value in logged.items()}
+
+        return eager_update
+
+    names = [name for name, _ in loss.named_parameters()]
+    key_of = {id(parameter): tuple(name.split(".")) for name, parameter in loss.named_parameters()}
+    state = TensorDict.from_module(loss, as_module=False)
+    # Views of the parameters (their storage: Adam's in-place steps and load_state_dict show through) and
+    # the rest of the loss's state (target networks, constants), which the soft update changes in place.
+    weights = state.select(*(tuple(name.split(".")) for name in names)).detach()
+    fixed = state.exclude(*(tuple(name.split(".")) for name in names))
+    step_critics, step_actor = _adam_with_gradients(critic_optimizer), _adam_with_gradients(actor_optimizer)
+
+    actor_module = loss.actor_network.module  # the actor's network, which the smoothness penalty evaluates
+
+    def objective(weights: TensorDictBase, sample: TensorDictBase, update_actor: bool):
+        # The loss swaps its `actor_network_params` (the weights differentiated) into its actor for its own
+        # terms; the penalty, outside the loss, evaluates the actor's network on the same tensors.
+        actor_tensors = {".".join(key[1:]): value for key, value in weights["actor_network_params"].items(True, True)}
+
+        def act(observation: Tensor) -> Tensor:
+            return torch.func.functional_call(actor_module, actor_tensors, (observation,))
+
+        with fixed.clone(False).update(weights).to_module(loss):
+            logged = loss_terms(sample, update_actor, act)
+        return sum(logged.values()), logged
+
+    gradient = torch.func.grad(objective, has_aux=True)
+
+    def update(sample: TensorDictBase, update_actor: bool) -> dict[str, Tensor]:
+        gradients, logged = gradient(weights, sample, update_actor)
+        step_critics(_clipped([gradients.get(key_of[id(p)]) for p in critic_params], grad_clip))
+        if update_actor:
+            step_actor(_clipped([gradients.get(key_of[id(p)]) for p in actor_params], grad_clip))
+        return {key: value.detach() for key, value in logged.items()}
+
     # The loss modules and optimizers keep their structure for the whole run (only tensor values change),
     # so the guards on them are skipped: evaluating them was a fifth of the compiled step's time.
     return torch.compile(update, options={"guard_filter_fn": torch.compiler.skip_guard_on_all_nn_modules_unsafe})
 
 
-def _in_graph_step(optimizer: torch.optim.Optimizer) -> Callable[[], None]:
-    """`optimizer.step()` for use inside torch.compile, without the graph breaks around it.
+def _clipped(gradients: list[Tensor], max_norm: float) -> list[Tensor]:
+    """`clip_grad_norm_`'s arithmetic on a list of gradients: scaled by min(1, max_norm / (norm + 1e-6))."""
+    coefficient = torch.clamp(max_norm / (torch.nn.utils.get_total_norm(gradients) + 1e-6), max=1.0)
+    return [gradient * coefficient for gradient in gradients]
 
-    `Optimizer.step` is wrapped so that it runs with grad disabled behind a graph break on each
-    side (torch/optim/optimizer.py `_use_grad_for_differentiable`, pytorch#104053); with two
-    optimizers that cut the post-backward graph into five pieces. The undecorated step under our
-    own `no_grad` is the same arithmetic in one piece: 7 % less time per update (in-process A/B).
+
+def _adam_with_gradients(optimizer: torch.optim.Adam) -> Callable[[list[Tensor]], None]:
+    """`step(gradients)`: `optimizer.step()` with the gradients given in the order of its parameters instead
+    of read from `.grad`: the call of `torch.optim.adam.adam` that `Adam.step` makes, on the optimizer's own
+    state, which is created here as `Adam.step` creates it on its first call (checkpoints, `load_state_dict`
+    and an eager step see the same state). Under torch.compile, writing `.grad` before a step is a pending
+    parameter mutation, which breaks the graph; `Adam.step` itself adds a graph break on either side
+    (torch/optim/optimizer.py `_use_grad_for_differentiable`, pytorch#104053).
     """
-    undecorated = inspect.unwrap(type(optimizer).step)
+    (group,) = optimizer.param_groups
+    if group["amsgrad"] or group["fused"]:
+        raise ValueError("the compiled update steps plain Adam (no amsgrad, not fused)")
+    parameters = group["params"]
+    for parameter in parameters:
+        state = optimizer.state[parameter]
+        if not state:
+            state["step"] = torch.tensor(0.0, dtype=_get_scalar_dtype())
+            state["exp_avg"] = torch.zeros_like(parameter, memory_format=torch.preserve_format)
+            state["exp_avg_sq"] = torch.zeros_like(parameter, memory_format=torch.preserve_format)
+    beta1, beta2 = group["betas"]
 
-    def step() -> None:
+    def step(gradients: list[Tensor]) -> None:
+        states = [optimizer.state[parameter] for parameter in parameters]
         with torch.no_grad():
-            undecorated(optimizer)
+            adam(parameters, gradients, [state["exp_avg"] for state in states],
+                 [state["exp_avg_sq"] for state in states], [], [state["step"] for state in states],
+                 foreach=group["foreach"], capturable=group["capturable"], differentiable=group["differentiable"],
+                 fused=group["fused"], decoupled_weight_decay=group["decoupled_weight_decay"], amsgrad=False,
+                 beta1=beta1, beta2=beta2, lr=group["lr"], weight_decay=group["weight_decay"], eps=group["eps"],
+                 maximize=group["maximize"])  # fmt: skip
 
     return step

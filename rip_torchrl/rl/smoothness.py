@@ -26,7 +26,9 @@ from rip_torchrl.rl.agents import ALGORITHM_TABLE, AlgoConfig
 def make_smoothness_penalty(algo: AlgoConfig, actor_network: nn.Module) -> Callable[[TensorDictBase], Tensor] | None:
     """`penalty(sample)`: the weighted smoothness terms for the actor loss; None when both weights are 0.
 
-    `actor_network` maps an observation tensor [N, 7] to the action [N, 1] (the actor's module).
+    `actor_network` maps an observation tensor [N, 7] to the action [N, 1] (the actor's module);
+    `penalty(sample, act)` evaluates `act` in its place (the same network on other weights, e.g.
+    through `torch.func.functional_call`).
     """
     spatial_weight, temporal_weight = algo.smoothness_spatial_weight, algo.smoothness_temporal_weight
     if spatial_weight == 0 and temporal_weight == 0:
@@ -35,15 +37,15 @@ def make_smoothness_penalty(algo: AlgoConfig, actor_network: nn.Module) -> Calla
         raise ValueError("smoothness_*_weight: the smoothness penalties are for the deterministic actors (td3, ddpg)")
     observation_std = torch.tensor(algo.smoothness_observation_std, dtype=torch.float32)
 
-    def penalty(sample: TensorDictBase) -> Tensor:
+    def penalty(sample: TensorDictBase, act: Callable[[Tensor], Tensor] = actor_network) -> Tensor:
         observation = sample["observation"]
-        action = actor_network(observation)
+        action = act(observation)
         total = observation.new_zeros(())
         if spatial_weight:
             perturbed = observation + torch.randn_like(observation) * observation_std
-            total = total + spatial_weight * (actor_network(perturbed) - action).pow(2).mean()
+            total = total + spatial_weight * (act(perturbed) - action).pow(2).mean()
         if temporal_weight:
-            next_action = actor_network(sample["next", "observation"])
+            next_action = act(sample["next", "observation"])
             total = total + temporal_weight * (next_action - action).pow(2).mean()
         return total
 

@@ -1,4 +1,5 @@
-"""The gradient step (critics, actor, smoothness penalty): compiled and eager compute the same updates."""
+"""The gradient step (critics, actor, smoothness penalty): compiled (torch.func.grad of the TorchRL losses in one
+graph) and eager (their backward()) compute the same updates, for td3, ddpg and sac."""
 
 import copy
 import dataclasses
@@ -8,7 +9,14 @@ import torch
 import torch._inductor.config
 
 from rip_torchrl.config import compose_config
-from rip_torchrl.rl.agents import critic_loss_keys, make_actor, make_critic, make_critic_loss, make_loss
+from rip_torchrl.rl.agents import (
+    critic_loss_keys,
+    critic_parameters,
+    make_actor,
+    make_critic,
+    make_critic_loss,
+    make_loss,
+)
 from rip_torchrl.rl.learner import Learner, make_learner
 from rip_torchrl.rl.settings import Settings
 from rip_torchrl.train import make_training_env, transition_keys
@@ -44,19 +52,31 @@ def _max_actor_difference(first, second) -> float:
     return max((p - q).abs().max().item() for p, q in pairs)
 
 
-# TD3's target policy smoothing draws noise; inductor has its own RNG unless it falls back to eager's.
+NO_SMOOTHNESS = ("algo.smoothness_spatial_weight=0.0", "algo.smoothness_temporal_weight=0.0")  # for sac's actor
+ALGORITHMS = {"td3": (), "ddpg": (), "sac": NO_SMOOTHNESS}
+
+
+# The compiled step is torch.func.grad of the loss modules, the eager one their backward(): the same TorchRL
+# maths in two forms. TD3's target policy smoothing and SAC's actor draw noise; inductor has its own RNG
+# unless it falls back to eager's.
 @torch._inductor.config.patch(fallback_random=True)
-def test_compiled_update_matches_eager():
-    settings, action_spec, batches = _setup()
+@pytest.mark.parametrize("algo", ALGORITHMS)
+def test_compiled_update_matches_eager(algo):
+    settings, action_spec, batches = _setup(f"algo={algo}", *ALGORITHMS[algo])
     eager, compiled = (_learner(settings, action_spec, compile_update) for compile_update in (False, True))
+    delay = settings.algo.policy_delay
     for step, batch in enumerate(batches):
         eager_losses, compiled_losses = (_seeded(learner, copy.deepcopy(batch), step) for learner in (eager, compiled))
-        assert ("loss_smoothness" in eager_losses) == (step % 2 == 1), "the penalty rides with the actor step"
+        if algo != "sac":
+            assert ("loss_smoothness" in eager_losses) == ((step + 1) % delay == 0), "the penalty rides with the actor"
         for key in eager_losses:
             torch.testing.assert_close(compiled_losses[key], eager_losses[key], rtol=1e-4, atol=1e-5,
-                                       msg=f"step {step}: {key}")  # fmt: skip
+                                       msg=f"{algo} step {step}: {key}")  # fmt: skip
     moved = _max_actor_difference(eager.loss, compiled.loss)
-    assert moved < 1e-5, f"actor parameters differ by {moved} after 6 steps"
+    assert moved < 1e-5, f"{algo}: actor parameters differ by {moved} after 6 steps"
+    critics = max((p - q).abs().max().item() for p, q in zip(critic_parameters(settings.algo, eager.loss),
+                  critic_parameters(settings.algo, compiled.loss), strict=True))  # fmt: skip
+    assert critics < 1e-5, f"{algo}: critic parameters differ by {critics} after 6 steps"
     # The compiled step runs Adam inside the graph; its state (step counts, moments) is what a checkpoint saves.
     pairs = ((eager.actor_optimizer, compiled.actor_optimizer), (eager.critic_optimizer, compiled.critic_optimizer))
     for name, (eager_optimizer, compiled_optimizer) in zip(("actor", "critic"), pairs, strict=True):
@@ -65,8 +85,9 @@ def test_compiled_update_matches_eager():
         for index, state in eager_state.items():
             for key, value in state.items():
                 torch.testing.assert_close(compiled_state[index][key], value, rtol=1e-4, atol=1e-6,
-                                           msg=f"{name} optimizer parameter {index}: {key}")  # fmt: skip
-    assert eager.actor_optimizer.state_dict()["state"][0]["step"].item() == 3, "3 actor steps in 6 updates"
+                                           msg=f"{algo} {name} optimizer parameter {index}: {key}")  # fmt: skip
+    actor_steps = eager.actor_optimizer.state_dict()["state"][0]["step"].item()
+    assert actor_steps == len(batches) // delay, f"{algo}: {actor_steps} actor steps in {len(batches)} updates"
 
 
 @torch._inductor.config.patch(fallback_random=True)
@@ -108,8 +129,7 @@ def test_the_critic_only_loss_is_the_full_losss_critic_terms(algo):
 
 def test_a_compiled_sac_update_leaves_a_loss_that_checkpoints():
     """SACLoss creates its target-entropy buffer lazily; created inside the compiled step it was lost."""
-    settings, action_spec, batches = _setup("algo=sac", "algo.smoothness_spatial_weight=0.0",
-                                            "algo.smoothness_temporal_weight=0.0")  # fmt: skip
+    settings, action_spec, batches = _setup("algo=sac", *NO_SMOOTHNESS)
     learner = _learner(settings, action_spec, compile_update=True)
     for step, batch in enumerate(batches[:2]):
         learner.update(copy.deepcopy(batch), step + 1, frames=0)  # SAC steps the actor every time (policy_delay 1)
