@@ -93,6 +93,12 @@ class Progress:
     best_eval_return: float = -math.inf
     last_eval_success: float = float("nan")
     elapsed_s: float = 0.0  # wall-clock time spent training, over all resumed segments
+    first_full_success_frames: int | None = None  # frames at the first evaluation that succeeded every time
+
+    def record_success(self, success_rate: float) -> None:
+        self.last_eval_success = success_rate
+        if success_rate >= 1.0 and self.first_full_success_frames is None:
+            self.first_full_success_frames = self.frames
 
     def window_mean(self, window: int) -> float:
         returns = self.recent_returns[-window:]
@@ -230,16 +236,16 @@ def remove_unused_run_directory(cfg: DictConfig) -> None:
         shutil.rmtree(run_dir, ignore_errors=True)
 
 
-def train(cfg: DictConfig) -> str:
-    """Train until the seed's criterion, max episodes or max frames; returns why it stopped. The run
-    directory is locked for the run's duration."""
+def train(cfg: DictConfig) -> dict:
+    """Train until the seed's criterion, max episodes or max frames; returns the run's `summary.json`
+    (why it stopped among it). The run directory is locked for the run's duration."""
     run_dir, cfg = run_directory(cfg)
     check_config(cfg)
     with RunLock(run_dir):
         return _train(cfg, run_dir)
 
 
-def _train(cfg: DictConfig, run_dir: Path) -> str:
+def _train(cfg: DictConfig, run_dir: Path) -> dict:
     settings = Settings.from_config(cfg)
     # The networks are small: one intra-op thread is fastest, and more threads
     # spin against each other on a loaded 2-core machine (40x slower updates).
@@ -291,8 +297,8 @@ def _train(cfg: DictConfig, run_dir: Path) -> str:
             # 3. Evaluate the averaged actor, log, decide whether to stop, checkpoint.
             meter.tick()
             if schedule.due("eval", progress.frames):
-                eval_return, progress.last_eval_success = evaluate(eval_env, learner.averaged_actor.module,
-                                                                   seed=cfg.seed + 10_000)  # fmt: skip
+                eval_return, success_rate = evaluate(eval_env, learner.averaged_actor.module, seed=cfg.seed + 10_000)
+                progress.record_success(success_rate)
                 meter.log_evaluation(logger, eval_return)
                 log.info(
                     f"frames {progress.frames:,}: evaluation success {progress.last_eval_success:.2f}, "
@@ -313,9 +319,10 @@ def _train(cfg: DictConfig, run_dir: Path) -> str:
     meter.close()
     checkpoint.atomic_save(learner.actor_state(progress.frames), run_dir / FINAL_ACTOR)
     checkpoint.atomic_save(learner.agent_state(progress.frames), run_dir / FINAL_AGENT)
-    write_json(run_dir / SUMMARY, run_summary(reason, progress))
+    summary = run_summary(reason, progress)
+    write_json(run_dir / SUMMARY, summary)
     log.info(f"stopped: {reason} after {progress.frames} frames, {progress.episodes} episodes; run dir {run_dir}")
-    return reason
+    return summary
 
 
 def resume_from_last_checkpoint(run_dir: Path, learner: Learner, buffer: TensorDictReplayBuffer,
@@ -478,6 +485,7 @@ def run_summary(reason: str, progress: Progress) -> dict:
         "minutes": progress.elapsed_s / 60.0,
         "best_eval_return": progress.best_eval_return,
         "last_eval_success": progress.last_eval_success,
+        "first_full_success_frames": progress.first_full_success_frames,
         "versions": {
             "python": platform.python_version(),
             "torch": torch.__version__,
@@ -489,13 +497,17 @@ def run_summary(reason: str, progress: Progress) -> dict:
 
 
 @hydra.main(config_path=str(CONFIG_DIR), config_name="config", version_base="1.3")
-def hydra_main(cfg: DictConfig) -> None:
+def hydra_main(cfg: DictConfig) -> float:
+    """Returns the run's frames to its first evaluation that succeeded on every episode (twice
+    train.max_frames if it never did): the objective a hyperparameter search minimizes (README: Optuna)."""
     end_with_launcher()
     try:
-        train(cfg)
+        summary = train(cfg)
     except RipError as error:
         remove_unused_run_directory(cfg)
         raise SystemExit(f"rip-train: error: {error}") from None
+    frames = summary["first_full_success_frames"]
+    return float(frames if frames is not None else 2 * cfg.train.max_frames)
 
 
 @quiet_on_broken_pipe

@@ -348,3 +348,43 @@ def test_edge_weighted_randomization_changes_the_training_envs_alone():
     cfg = compose_config(["collector.edge_weighted_randomization=true", "collector.compile_dynamics=false"])
     assert make_training_env(cfg, num_envs=2, seed=0).base_env.randomization.edge_weighted
     assert not make_env(cfg, batch_size=(2,)).base_env.randomization.edge_weighted, "evaluation: the uniform law"
+
+
+def test_a_run_records_the_frames_of_its_first_evaluation_that_succeeded_every_time():
+    from rip_torchrl.train import Progress
+
+    progress = Progress()
+    for frames, success_rate in ((10_000, 0.4), (20_000, 1.0), (30_000, 0.9), (40_000, 1.0)):
+        progress.frames = frames
+        progress.record_success(success_rate)
+    assert progress.first_full_success_frames == 20_000
+    assert progress.last_eval_success == 1.0
+
+
+def test_a_sweep_runs_on_submitits_local_launcher_as_on_slurm(tmp_path):
+    """The cluster path (README): `hydra/launcher=submitit_slurm` replaces the joblib launcher whole; its local
+    twin runs the same job in a submitit subprocess here."""
+    result = subprocess.run([sys.executable, "-m", "rip_torchrl.train", "-m", "hydra/launcher=submitit_local",
+                             "hydra.launcher.timeout_min=10", "seed=0", *TINY, "train.max_frames=256",
+                             f"hydra.sweep.dir={tmp_path / 'sweep'}"],
+                            capture_output=True, text=True, timeout=600, cwd=tmp_path)  # fmt: skip
+    assert result.returncode == 0, result.stderr[-2000:]
+    summary = json.loads((tmp_path / "sweep" / "0" / "summary.json").read_text())
+    assert summary["frames"] >= 256 and summary["stop_reason"].startswith("reached max_frames")
+
+
+def test_an_optuna_search_minimizes_the_frames_to_a_full_success(tmp_path):
+    """`hydra/sweeper=optuna`: each trial's objective is rip-train's return value, the frames to its first
+    evaluation at 100 % success, or twice train.max_frames for a trial that never got there (as here)."""
+    result = subprocess.run([sys.executable, "-m", "rip_torchrl.train", "-m", "hydra/sweeper=optuna",
+                             "hydra.sweeper.direction=minimize", "hydra.sweeper.n_trials=2", "hydra.sweeper.n_jobs=1",
+                             "hydra.sweeper.sampler.seed=0", "optim.actor_lr=interval(1e-4,3e-3)", *TINY,
+                             "train.max_frames=256", f"hydra.sweep.dir={tmp_path / 'sweep'}"],
+                            capture_output=True, text=True, timeout=600, cwd=tmp_path)  # fmt: skip
+    assert result.returncode == 0, result.stderr[-2000:]
+    best = OmegaConf.load(tmp_path / "sweep" / "optimization_results.yaml")
+    assert best.best_value == 512.0, "no trial reached 100 %: the objective is 2 x train.max_frames"
+    assert 1e-4 <= best.best_params["optim.actor_lr"] <= 3e-3
+    for trial in ("0", "1"):
+        summary = json.loads((tmp_path / "sweep" / trial / "summary.json").read_text())
+        assert summary["first_full_success_frames"] is None
