@@ -33,12 +33,14 @@ class FixedResets:
     def __init__(self, states: torch.Tensor) -> None:
         self.states = states
 
-    def sample(self, shape: torch.Size, generator: torch.Generator, dtype: torch.dtype) -> torch.Tensor:
+    def sample(self, shape: torch.Size, generator: torch.Generator, dtype: torch.dtype):
+        """(initial states, none from a curriculum), as `task.reset.ResetDistribution.sample`."""
+        from_curriculum = torch.zeros(shape, dtype=torch.bool)
         if shape.numel() == self.states.shape[0]:
-            return self.states.to(dtype).reshape(*shape, 5)
+            return self.states.to(dtype).reshape(*shape, 5), from_curriculum
         hanging = torch.zeros(*shape, 5, dtype=dtype)
         hanging[..., 1] = torch.pi
-        return hanging
+        return hanging, from_curriculum
 
 
 class ResidualPolicy:

@@ -132,24 +132,6 @@ def make_training_env(cfg: DictConfig, num_envs: int, seed: int) -> TransformedE
     return env
 
 
-class UprightEpisodes:
-    """Per collector env, whether its current episode is one of the upright curriculum's."""
-
-    def __init__(self, reset: UprightCurriculum, num_envs: int) -> None:
-        self.reset = reset
-        self.upright = torch.zeros(num_envs, dtype=torch.bool)
-
-    def started_upright(self, batch: TensorDictBase) -> Tensor:
-        """[num_envs, T] bool: the step's episode started near upright (`is_init` marks the starts)."""
-        is_init, state = batch["is_init"].squeeze(-1), batch["state"]
-        marks = torch.empty_like(is_init)
-        for step in range(is_init.shape[1]):
-            fresh = self.reset.is_upright_start(state[:, step])
-            self.upright = torch.where(is_init[:, step], fresh, self.upright)
-            marks[:, step] = self.upright
-        return marks
-
-
 def transition_keys(algo: AlgoConfig) -> tuple:
     """The entries of a one-step transition that the losses of `algo` read."""
     return TRANSITION_KEYS + (PRIVILEGED_KEYS if "privileged" in critic_in_keys(algo) else ())
@@ -273,7 +255,6 @@ def _train(cfg: DictConfig, run_dir: Path) -> dict:
     eval_env = make_env(cfg, batch_size=(settings.train.eval_episodes,))
     to_transitions = NStepTransitions(settings.replay_buffer.n_steps, settings.algo.gamma)
     stored_keys = transition_keys(settings.algo) + to_transitions.added_keys
-    upright_episodes = UprightEpisodes(env.base_env.reset_distribution, settings.collector.num_envs)
     schedule = Schedule(progress.frames, settings)
     meter = TrainingMeter(settings, progress)
     losses: dict[str, Tensor] = {}
@@ -284,7 +265,7 @@ def _train(cfg: DictConfig, run_dir: Path) -> dict:
             transitions = to_transitions(batch)
             if transitions is not None:
                 buffer.extend(transitions.select(*stored_keys))
-            meter.add_batch(batch, upright_episodes.started_upright(batch))
+            meter.add_batch(batch)
             # 2. Learn: updates_per_frame gradient steps per collected frame, after the random frames.
             updates = round(batch.numel() * settings.collector.updates_per_frame)
             if progress.frames >= settings.collector.init_random_frames and updates > 0:
@@ -385,13 +366,13 @@ class TrainingMeter:
         self.bar = tqdm(total=settings.train.max_frames, initial=progress.frames, unit="frames", file=sys.stdout,
                         mininterval=2.0)  # fmt: skip
 
-    def add_batch(self, batch: TensorDictBase, started_upright: Tensor) -> None:
-        """Count a collector batch [num_envs, T]; `started_upright` marks the curriculum's episodes, which the
-        stopping rule's window leaves out (it counts only episodes from the seed's reset)."""
+    def add_batch(self, batch: TensorDictBase) -> None:
+        """Count a collector batch [num_envs, T]. The stopping rule's window counts only episodes from the
+        seed's reset: the env marks the curriculum's (`curriculum_start`)."""
         progress = self.progress
         finished = batch["next", "done"].squeeze(-1)
         progress.episodes += int(finished.sum())
-        from_seed_reset = (finished & ~started_upright).reshape(-1)
+        from_seed_reset = (finished & ~batch["curriculum_start"].squeeze(-1)).reshape(-1)
         progress.frames += batch.numel()
         new_returns = batch["next", "episode_reward"].reshape(-1)[from_seed_reset].tolist()
         self.returns_since_log.extend(new_returns)

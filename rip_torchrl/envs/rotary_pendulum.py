@@ -13,7 +13,9 @@ Keys (each with the env's batch dims in front):
 - `applied_action` [1]: the action the amplifier applied at the end of the last period (latency only);
 - `privileged` [PRIVILEGED_DIM]: what a critic may know and the actor may not (asymmetric actor-critic):
   the true state as [sin theta, cos theta, dtheta, sin phi, cos phi, dphi, current] [7], the episode's
-  parameters as physical / nominal - 1 [len(PHYSICAL_KEYS)], and its latency as a fraction of the period [1].
+  parameters as physical / nominal - 1 [len(PHYSICAL_KEYS)], and its latency as a fraction of the period [1];
+- `curriculum_start` [1] bool: the episode's initial state came from a training curriculum
+  (`task.reset.UprightCurriculum`), not the seed's reset; written at reset, the same every step after.
 
 Latency: the voltage computed from the measurement at t_k reaches the motor `latency` seconds later
 (whole RK4 substeps, drawn per episode from `latency` = (low, high)); until then the previous period's
@@ -158,6 +160,7 @@ class RotaryPendulumEnv(EnvBase):
         if self.has_latency:
             observation["applied_action"] = Bounded(-1.0, 1.0, (*shape, 1), dtype=dtype)
         observation["privileged"] = Unbounded((*shape, PRIVILEGED_DIM), dtype=dtype)
+        observation["curriculum_start"] = Categorical(2, (*shape, 1), dtype=torch.bool)
         self.observation_spec = Composite(observation, shape=shape)
         self.action_spec = Bounded(-1.0, 1.0, (*shape, 1), dtype=dtype)
         self.reward_spec = Unbounded((*shape, 1), dtype=dtype)
@@ -189,7 +192,9 @@ class RotaryPendulumEnv(EnvBase):
             if mask.all():
                 mask = None
         count = shape.numel() if mask is None else int(mask.sum())
-        fresh_state = self.reset_distribution.sample(torch.Size([count]), self._generator, self.state_dtype)
+        fresh_state, from_curriculum = self.reset_distribution.sample(
+            torch.Size([count]), self._generator, self.state_dtype
+        )
         if self.randomization.enabled:
             physical = self.randomization.sample(self._nominal_physical, torch.Size([count]), self._generator)
             self._reset_coefficients(physical, mask)
@@ -201,6 +206,7 @@ class RotaryPendulumEnv(EnvBase):
             self._latency = self._merged(self._latency, latency, mask)
         fresh = TensorDict(self._initial_outputs(fresh_state), batch_size=[count])
         fresh["privileged"] = self._privileged(fresh_state, mask)
+        fresh["curriculum_start"] = from_curriculum.reshape(count, 1)
         if mask is None:
             return fresh.reshape(shape)
         out = TensorDict(
@@ -343,6 +349,7 @@ class RotaryPendulumEnv(EnvBase):
             truncated=truncated,
             done=terminated | truncated,
             privileged=self._privileged(next_state),
+            curriculum_start=tensordict["curriculum_start"],
             **self._measured(angles, velocities),
         )
         return TensorDict(out, batch_size=self.batch_size)

@@ -39,12 +39,13 @@ class ResetDistribution:
         for name in ("arm_angle", "pendulum_angle", "arm_velocity", "pendulum_velocity"):
             _check_range(f"reset.{name}", getattr(self, name))
 
-    def sample(self, shape: torch.Size, generator: torch.Generator, dtype: torch.dtype) -> Tensor:
-        """Initial states [*shape, 5]: [theta, phi, dtheta, dphi, current]."""
+    def sample(self, shape: torch.Size, generator: torch.Generator, dtype: torch.dtype) -> tuple[Tensor, Tensor]:
+        """(initial states [*shape, 5]: [theta, phi, dtheta, dphi, current], which of them a training
+        curriculum drew: bool [*shape], none here). The env writes the second as `curriculum_start`."""
         ranges = (self.arm_angle, self.pendulum_angle, self.arm_velocity, self.pendulum_velocity)
         mechanical = _uniform(ranges, shape, generator)
         current = torch.zeros((*shape, 1), dtype=torch.float64)
-        return torch.cat((mechanical, current), dim=-1).to(dtype)
+        return torch.cat((mechanical, current), dim=-1).to(dtype), torch.zeros(shape, dtype=torch.bool)
 
 
 @dataclass(frozen=True)
@@ -77,11 +78,12 @@ class UprightCurriculum:
                 f"({base_low}, {base_high}): the curriculum's starts must be told apart from the seed's"
             )
 
-    def sample(self, shape: torch.Size, generator: torch.Generator, dtype: torch.dtype) -> Tensor:
-        """Initial states [*shape, 5], as `ResetDistribution.sample`."""
-        states = self.base.sample(shape, generator, dtype)
+    def sample(self, shape: torch.Size, generator: torch.Generator, dtype: torch.dtype) -> tuple[Tensor, Tensor]:
+        """(initial states [*shape, 5], which of them start near upright: bool [*shape]), as
+        `ResetDistribution.sample`."""
+        states, from_curriculum = self.base.sample(shape, generator, dtype)
         if self.fraction == 0:
-            return states  # no extra draws: the seed's reset keeps its random stream
+            return states, from_curriculum  # no extra draws: the seed's reset keeps its random stream
         draws = torch.rand((*shape, 2), generator=generator, dtype=torch.float64)
         low, high = self.pendulum_angle
         upright_angle = (low + (high - low) * draws[..., 1]).to(dtype)
@@ -91,11 +93,4 @@ class UprightCurriculum:
         if any(high > low for low, high in ranges):  # at rest: no extra draws, the same stream as before
             velocities = _uniform(ranges, shape, generator).to(dtype)
             states[..., 2:4] = torch.where(upright.unsqueeze(-1), velocities, states[..., 2:4])
-        return states
-
-    def is_upright_start(self, initial_state: Tensor) -> Tensor:
-        """Which initial states [..., 5] the curriculum drew, as a bool [...]."""
-        if self.fraction == 0:
-            return torch.zeros(initial_state.shape[:-1], dtype=torch.bool)
-        low, high = self.pendulum_angle
-        return (initial_state[..., 1] >= low) & (initial_state[..., 1] <= high)
+        return states, from_curriculum | upright

@@ -57,7 +57,7 @@ def test_lock_step_episodes_from_seeded_resets(firmware, plant_env):
     env's observation of the same counts, and its action is the exported C policy's for that observation."""
     session = HilSession(firmware.link, firmware.ready, plant_env, seed=0)
     generator = torch.Generator().manual_seed(42)
-    initial_states = ResetDistribution().sample(torch.Size([3]), generator, torch.float32)
+    initial_states, _ = ResetDistribution().sample(torch.Size([3]), generator, torch.float32)
     episodes = [session.run_episode(state, steps=STEPS) for state in initial_states]
     policy = CActor(default_policy_dir() / "rip_policy_f32.c")
     max_voltage = plant_env.plant.motor.max_voltage

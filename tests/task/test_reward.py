@@ -62,7 +62,7 @@ def test_wrap_angle_range():
 
 
 def test_default_reset_is_the_seeds_local_reset_fcn():
-    states = ResetDistribution().sample(torch.Size([20000]), torch.Generator().manual_seed(0), torch.float64)
+    states, _ = ResetDistribution().sample(torch.Size([20000]), torch.Generator().manual_seed(0), torch.float64)
     theta, phi = states[:, 0], states[:, 1]
     assert theta.min() >= -math.pi / 4 and theta.max() <= math.pi / 4
     assert phi.min() >= 3 * math.pi / 4 and phi.max() <= 5 * math.pi / 4
