@@ -102,34 +102,16 @@ def _wait_for_checkpoint(process: subprocess.Popen, path: Path, timeout: float =
         time.sleep(0.2)
 
 
-def test_killed_run_resumes_with_its_counters(tmp_path):
-    process = subprocess.Popen(_command(tmp_path, "train.max_frames=100000"), stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)  # fmt: skip
-    _wait_for_checkpoint(process, tmp_path / "last.pt")
-    time.sleep(1.0)
-    process.send_signal(signal.SIGKILL)
-    process.wait()
-    saved = checkpoint.load(tmp_path / "last.pt")
-    frames, updates = saved["progress"]["frames"], saved["progress"]["updates"]
-    assert frames >= 128
-    target = frames + 256
-    result = _run(tmp_path, f"resume={tmp_path}", f"train.max_frames={target}")
-    assert result.returncode == 0, result.stderr[-3000:]
-    assert f"stopped: reached max_frames = {target}" in result.stdout
-    resumed = checkpoint.load(tmp_path / "last.pt")["progress"]
-    assert resumed["frames"] == target
-    assert resumed["updates"] == updates + round(256 * compose_config().collector.updates_per_frame)
-
-
 def _csv_steps(run_dir: Path) -> dict[str, list[int]]:
     return {str(path.relative_to(run_dir)): [int(row[0]) for row in csv.reader(path.open())]
             for path in (run_dir / "logs" / "scalars").rglob("*.csv")}  # fmt: skip
 
 
-def test_a_killed_and_resumed_run_logs_each_step_once_and_evaluates_on_schedule(tmp_path):
-    """Killed after its first checkpoint (rows logged after it are lost with the process and logged again),
-    then resumed: every log has strictly increasing steps, and evaluations fall on multiples of
-    eval_every_frames as in an uninterrupted run."""
+def test_a_killed_run_resumes_its_counters_logs_each_step_once_and_evaluates_on_schedule(tmp_path):
+    """SIGKILLed after its first checkpoint and a log row after it (rows logged after the checkpoint are lost with
+    the process and logged again), then resumed: the counters continue from the checkpoint, every log has
+    strictly increasing steps, and evaluations fall on multiples of eval_every_frames as in an uninterrupted run
+    (tests/reliability/test_kill_resume.py kills one ten times)."""
     command = _command(tmp_path, "train.max_frames=100000", "train.checkpoint_every_frames=384")
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     _wait_for_checkpoint(process, tmp_path / "last.pt")
@@ -138,8 +120,15 @@ def test_a_killed_and_resumed_run_logs_each_step_once_and_evaluates_on_schedule(
         time.sleep(0.2)  # a row after the checkpoint
     process.send_signal(signal.SIGKILL)
     process.wait()
+    saved = checkpoint.load(tmp_path / "last.pt")["progress"]
+    assert saved["frames"] % 384 == 0 and 0 < saved["frames"] < 1280, saved["frames"]
     result = _run(tmp_path, f"resume={tmp_path}", "train.max_frames=1280")
     assert result.returncode == 0, result.stderr[-3000:]
+    assert "stopped: reached max_frames = 1280" in result.stdout
+    resumed = checkpoint.load(tmp_path / "last.pt")["progress"]
+    assert resumed["frames"] == 1280
+    updates_per_frame = compose_config().collector.updates_per_frame
+    assert resumed["updates"] == saved["updates"] + round((1280 - saved["frames"]) * updates_per_frame)
     for name, steps in _csv_steps(tmp_path).items():
         assert steps == sorted(set(steps)), f"{name}: {steps}"
     assert _csv_steps(tmp_path)["logs/scalars/eval/return.csv"] == [256, 512, 768, 1024, 1280]
