@@ -173,6 +173,53 @@ def check_known_keys(group: str, given: Collection[str], known: Collection[str])
     raise ConfigError(f"{group}: unknown key(s) {', '.join(unknown)}{hint} (known: {', '.join(sorted(known))})")
 
 
+# Hydra flags after which the command line is not a run's overrides (completion, help, info).
+_NOT_A_RUN = {"-sc", "--shell-completion", "-h", "--help", "--hydra-help", "-i", "--info"}
+_MISSING = object()
+
+
+def check_override_keys(argv: Sequence[str], config_name: str) -> None:
+    """ConfigError for a `key=value` override whose key `conf/<config_name>.yaml` lacks, with its close match.
+
+    Hydra's own message for it is several lines ("Could not override 'algo.gama'. To append to your config
+    use +algo.gama=..."). The config is composed with the command line's group choices (a sweep's first
+    one), so `algo=sac algo.alpha_init=0.5` is checked against sac's keys; `+`/`++`/`~` overrides, hydra's
+    own keys and anything Hydra cannot parse are left to Hydra.
+    """
+    if _NOT_A_RUN & set(argv):
+        return
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
+
+    try:
+        overrides = OverridesParser.create().parse_overrides([a for a in argv if "=" in a and not a.startswith("-")])
+    except HydraException:
+        return
+    groups, plain = [], []
+    for override in overrides:
+        key = override.key_or_group
+        if (CONFIG_DIR / key).is_dir() or key.startswith("hydra/") or override.is_add():
+            try:  # a sweep over a group: its first choice
+                value = next(iter(override.sweep_string_iterator())) if override.is_sweep_override() else None
+            except HydraException:
+                return
+            groups.append(f"{override.get_key_element()}={value}" if value is not None else override.input_line)
+        elif not (override.is_delete() or override.is_force_add() or key.startswith("hydra.")):
+            plain.append(key)
+    if not plain:
+        return
+    try:
+        cfg = compose_config(groups, config_name)
+    except (HydraException, RipError, ValueError):
+        return  # a bad group choice: Hydra's message names it
+    for key in plain:
+        if OmegaConf.select(cfg, key, default=_MISSING) is _MISSING:
+            parent_key, _, leaf = key.rpartition(".")
+            parent = OmegaConf.select(cfg, parent_key, default=None) if parent_key else cfg
+            known = list(parent.keys()) if isinstance(parent, DictConfig) else []
+            check_known_keys(parent_key or "the config", [leaf], known)
+
+
 def build_dataclass(cls: type, node: Any, group: str) -> Any:
     """`cls(**node)`, with unknown keys and bad values reported as `group.key`."""
     values = to_mapping(node)

@@ -493,7 +493,7 @@ def hydra_main(cfg: DictConfig) -> float:
 
 @quiet_on_broken_pipe
 def main() -> None:
-    run_hydra_cli("rip-train", hydra_main)
+    run_hydra_cli("rip-train", hydra_main, config_name="config")
 
 
 if __name__ == "__main__":

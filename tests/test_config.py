@@ -12,6 +12,7 @@ import pytest
 
 from rip_torchrl.config import (
     ConfigError,
+    check_override_keys,
     compose_config,
     dashed_options_as_overrides,
     key_values_as_options,
@@ -98,6 +99,31 @@ def test_a_mistyped_key_gets_the_close_match_suggested():
         Settings.from_config(compose_config(["+algo.gama=0.9"]))
     with pytest.raises(ConfigError, match=r"^env: unknown key\(s\) substep \(did you mean substeps\?\) \(known: "):
         make_base_env(compose_config(["+env.substep=8"]))
+
+
+@pytest.mark.parametrize(("argv", "config_name", "message"), [
+    (["algo.gama=0.9"], "config", r"^algo: unknown key\(s\) gama \(did you mean gamma\?\)"),
+    (["sed=1"], "config", r"^the config: unknown key\(s\) sed \(did you mean seed\?\)"),
+    (["-m", "seed=0,1", "train.max_framez=5"], "config", r"^train: unknown key\(s\) max_framez \(did you mean"),
+    ([f"plant={PLANT_CONFIG_DIR / 'qube_servo2.yaml'}", "plant.arm.lenght=0.1"], "config",
+     r"^plant\.arm: unknown key\(s\) lenght \(did you mean length\?\) \(known: damping, inertia, length, limit\)"),
+    (["episode=3"], "eval", r"^the config: unknown key\(s\) episode \(did you mean episodes\?\)"),
+])  # fmt: skip
+def test_a_mistyped_override_key_is_named_with_its_close_match_before_hydra_runs(argv, config_name, message):
+    """Without `+`, Hydra's own answer to an unknown key is several lines ("Could not override ...")."""
+    with pytest.raises(ConfigError, match=message):
+        check_override_keys(argv, config_name)
+
+
+@pytest.mark.parametrize("argv", [
+    ["algo=ddpg", "algo.tau=0.01"],  # the chosen group's own keys
+    ["+experiment=paper", "train.max_frames=3"],
+    ["-m", "hydra/sweeper=optuna", "optim.actor_lr=interval(1e-4,3e-3)", "hydra.sweeper.n_trials=2"],
+    ["+algo.new_key=1", "~logger", "hydra.run.dir=x"],  # additions, deletions and hydra's keys are Hydra's
+    ["-sc", "install=bash"],
+])  # fmt: skip
+def test_overrides_of_keys_that_exist_pass_the_check(argv):
+    check_override_keys(argv, "config")
 
 
 def test_the_hydra_tools_complete_their_options_in_bash(tmp_path):

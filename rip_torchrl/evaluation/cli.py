@@ -188,7 +188,7 @@ def hydra_main(cfg: DictConfig) -> None:
 
 @quiet_on_broken_pipe
 def main() -> None:
-    run_hydra_cli("rip-eval", hydra_main)
+    run_hydra_cli("rip-eval", hydra_main, config_name="eval")
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ from collections.abc import Callable, Collection, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from rip_torchrl.config import dashed_options_as_overrides, plant_file_overrides
+from rip_torchrl.config import check_override_keys, dashed_options_as_overrides, plant_file_overrides
 from rip_torchrl.errors import RipError
 from rip_torchrl.processes import mark_launcher
 
@@ -180,14 +180,16 @@ def check_can_write(path: Path, what: str) -> None:
         raise OutputError(f"{what} = {path}: cannot write there ({folder}: {error.strerror})") from None
 
 
-def run_hydra_cli(tool: str, hydra_main: Callable[[], None]) -> None:
+def run_hydra_cli(tool: str, hydra_main: Callable[[], None], config_name: str) -> None:
     """Run a Hydra app's decorated main as the `tool` command, its output directories checked first and a
     `plant=<file>.yaml` made a plant Hydra can select (`config.plant_file_overrides`) and `--seed 3` read as
     `seed=3` (`config.dashed_options_as_overrides`). Multirun workers end with this process
     (`processes.end_with_launcher`, which each tool's Hydra task calls first)."""
     mark_launcher()
     try:
-        sys.argv[1:] = plant_file_overrides(dashed_options_as_overrides(sys.argv[1:], tool))
+        overrides = dashed_options_as_overrides(sys.argv[1:], tool)
+        check_override_keys(overrides, config_name)
+        sys.argv[1:] = plant_file_overrides(overrides)
         check_hydra_output_dirs(sys.argv[1:])
     except RipError as error:
         raise SystemExit(f"{tool}: error: {error}") from None

@@ -467,7 +467,7 @@ def hydra_main(cfg: DictConfig) -> None:
 
 @quiet_on_broken_pipe
 def main() -> None:
-    run_hydra_cli("rip-export", hydra_main)
+    run_hydra_cli("rip-export", hydra_main, config_name="export")
 
 
 if __name__ == "__main__":

@@ -136,7 +136,7 @@ def hydra_main(cfg: DictConfig) -> None:
 
 @quiet_on_broken_pipe
 def main() -> None:
-    run_hydra_cli("rip-sysid", hydra_main)
+    run_hydra_cli("rip-sysid", hydra_main, config_name="sysid")
 
 
 if __name__ == "__main__":

@@ -81,6 +81,7 @@ def test_tensorboard_logger_writes_event_files(tmp_path):
         ("plant.motor.max_voltage=1e308", f"{PLANT_CONFIG_DIR / 'seed_rip.yaml'}: key 'motor.max_voltage' = "
          "1e+308 must be <= 1e+06 (SI units: larger is no bench-top rig, and overflows the float32 simulation)"),
         ("+max_framez=5", "unknown top-level key(s) max_framez (known: "),
+        ("algo.gama=0.9", "algo: unknown key(s) gama (did you mean gamma?) (known: "),  # not Hydra's 5 lines
         ("resume=/nonexistent/run", "resume = /nonexistent/run: not a run directory"),
         ("hydra.run.dir=/proc/rip-run", "hydra.run.dir = /proc/rip-run: cannot write there (/proc: "),
     ],
