@@ -130,11 +130,20 @@ def make_update(loss, actor_optimizer, critic_optimizer, critic_keys: tuple[str,
       each, and runs the backward through the autograd engine): ~1.5x faster per update (BENCHMARKS.md), the
       same arithmetic (tests/rl/test_update.py compares it with the eager step for td3, ddpg and sac).
     """
-    critic_params = [p for group in critic_optimizer.param_groups for p in group["params"]]
-    actor_params = [p for group in actor_optimizer.param_groups for p in group["params"]]
+    loss_terms = _loss_terms(loss, critic_loss, critic_keys, actor_penalty)
+    if not compile_update:
+        return _eager_update(loss_terms, actor_optimizer, critic_optimizer, grad_clip)
+    return _compiled_update(loss, loss_terms, actor_optimizer, critic_optimizer, grad_clip)
 
-    def loss_terms(sample: TensorDictBase, update_actor: bool, act: Callable[[Tensor], Tensor] | None = None):
-        """The logged terms; the penalty evaluates the actor as `act` if given (else its own module)."""
+
+LossTerms = Callable[..., dict[str, Tensor]]
+
+
+def _loss_terms(loss, critic_loss, critic_keys: tuple[str, ...], actor_penalty) -> LossTerms:
+    """`terms(sample, update_actor, act=None)`: the logged terms; the penalty evaluates the actor as `act`
+    if given (else its own module)."""
+
+    def terms(sample: TensorDictBase, update_actor: bool, act: Callable[[Tensor], Tensor] | None = None):
         if not update_actor:
             return critic_loss(sample)
         values = loss(sample)
@@ -143,22 +152,35 @@ def make_update(loss, actor_optimizer, critic_optimizer, critic_keys: tuple[str,
             logged["loss_smoothness"] = actor_penalty(sample) if act is None else actor_penalty(sample, act)
         return logged
 
-    if not compile_update:
+    return terms
 
-        def eager_update(sample: TensorDictBase, update_actor: bool) -> dict[str, Tensor]:
-            logged = loss_terms(sample, update_actor)
-            actor_optimizer.zero_grad(set_to_none=True)
-            critic_optimizer.zero_grad(set_to_none=True)
-            sum(logged.values()).backward()
-            torch.nn.utils.clip_grad_norm_(critic_params, grad_clip)
-            critic_optimizer.step()
-            if update_actor:
-                torch.nn.utils.clip_grad_norm_(actor_params, grad_clip)
-                actor_optimizer.step()
-            return {key: value.detach() for key, value in logged.items()}
 
-        return eager_update
+def _parameters(optimizer: torch.optim.Optimizer) -> list[Tensor]:
+    return [p for group in optimizer.param_groups for p in group["params"]]
 
+
+def _eager_update(loss_terms: LossTerms, actor_optimizer, critic_optimizer, grad_clip: float):
+    """The step as TorchRL's examples write it: `backward()` of the summed terms, clip, step."""
+    critic_params, actor_params = _parameters(critic_optimizer), _parameters(actor_optimizer)
+
+    def eager_update(sample: TensorDictBase, update_actor: bool) -> dict[str, Tensor]:
+        logged = loss_terms(sample, update_actor)
+        actor_optimizer.zero_grad(set_to_none=True)
+        critic_optimizer.zero_grad(set_to_none=True)
+        sum(logged.values()).backward()
+        torch.nn.utils.clip_grad_norm_(critic_params, grad_clip)
+        critic_optimizer.step()
+        if update_actor:
+            torch.nn.utils.clip_grad_norm_(actor_params, grad_clip)
+            actor_optimizer.step()
+        return {key: value.detach() for key, value in logged.items()}
+
+    return eager_update
+
+
+def _compiled_update(loss, loss_terms: LossTerms, actor_optimizer, critic_optimizer, grad_clip: float):
+    """The same step as one graph: `torch.func.grad` of the loss on its parameters, clipping, both Adams."""
+    critic_params, actor_params = _parameters(critic_optimizer), _parameters(actor_optimizer)
     names = [name for name, _ in loss.named_parameters()]
     key_of = {id(parameter): tuple(name.split(".")) for name, parameter in loss.named_parameters()}
     state = TensorDict.from_module(loss, as_module=False)
