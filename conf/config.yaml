@@ -23,12 +23,12 @@ train:                     # Table II: max 1000 episodes, window 10, stop at a w
   stop_return: 500.0       # reward=gated and reward=default, where it means what the seed's 860 means on
                            # reward=seed_scale (450 on reward=balance; docs/reward.md)
   stop_success_rate: 1.0   # also stop once the deterministic actor succeeds on every evaluation episode
-  max_frames: 250000       # a hard cap on environment steps (the realistic model rarely reaches 100 % sooner)
+  max_frames: 250000       # a hard cap on environment steps (BENCHMARKS.md: where the realistic model's runs stand)
   eval_every_frames: 10000
   eval_episodes: 100       # deterministic evaluation episodes (seeded resets), one batched env
   checkpoint_every_frames: 10000
   threads: 1               # torch intra-op threads
-  compile_update: true     # torch.compile the gradient step (~2.5x faster; ~30 s compile at start)
+  compile_update: true     # torch.compile the gradient step (faster, BENCHMARKS.md; a compile at start)
   actor_hold_frames: 0     # only the critics learn this long (init_from=<an actor file>: its critics start fresh)
 
 hydra:

@@ -29,7 +29,7 @@ estimate_steps: 10         # of which the first steps estimate the prediction's 
 prior_std: 1.0             # std of each log-scale's prior (a factor e): weak, it only settles what data cannot
 max_relative_std: 0.03     # a parameter is identified when its relative std is at most this
 max_iterations: 50         # Levenberg-Marquardt iterations per fit
-jacobian: finite_difference  # or autograd (forward mode; the same to ~1e-7, ~15x slower here)
+jacobian: finite_difference  # or autograd (forward mode: the same Jacobian, slower here; BENCHMARKS.md)
 substeps: 4                # RK4 steps per period, as the env (conf/env)
 motor_model: auto          # as the env: dynamic when the substep resolves L/R
 threads: 1                 # torch intra-op threads

@@ -16,19 +16,19 @@ loss_function: l2          # squared Bellman error as in eq. 9 (TorchRL defaults
 hidden_sizes: [64, 64]     # seed Figs. 5-6: 64-64 ReLU actor and critics
 critic_hidden_sizes: []    # ours: the critics' widths when they differ from the actor's ([] = hidden_sizes)
 # Ours: a LayerNorm after each hidden layer of the critics (the actor, which is exported, stays the
-# seed's). With it the first 100 % evaluation came at 60k/120k/110k frames on seeds 0/1/2; without it
-# 1 of 5 seeds reached 100 % within 150k (BENCHMARKS.md). false gives the seed's critics.
+# seed's): without it most seeds did not reach 100 % (BENCHMARKS.md, Training, and the paper ablation).
+# false gives the seed's critics.
 critic_layer_norm: true
 # Ours: the evaluated, saved (best.pt, actor.pt) and exported actor is a Polyak average of the trained
 # one, w_avg <- w_avg + tau (w - w_avg) after each actor update, so over the last ~1/tau actor updates
 # (4,000 frames at collector.updates_per_frame 2 and policy_delay 2; 2,000 for ddpg and sac, whose
-# actor updates at every gradient step). The trained actor's evaluation swung by tens of
-# percent from one 5k-frame evaluation to the next; the average's far less (BENCHMARKS.md).
+# actor updates at every gradient step). The trained actor's evaluation swings from one evaluation to
+# the next; the average's far less (BENCHMARKS.md, Training).
 # 1.0 evaluates and ships the trained actor itself.
 actor_average_tau: 2.5e-4
 # Action smoothness (rip_torchrl/rl/smoothness.py, CAPS): penalties on the actor loss that bound the
 # policy's gain, so that it survives encoder quantization and int8 export (BENCHMARKS.md: without
-# them the seed-1 actor balances at a median 740 V/rad and chatters on 2048-count encoders).
+# them the actor's gain is far higher and it chatters on 2048-count encoders).
 smoothness_spatial_weight: 1.0
 smoothness_temporal_weight: 0.1
 # per feature [sin th, cos th, dth, sin phi, cos phi, dphi, u_prev]: ~3 counts of a 2048-count encoder,

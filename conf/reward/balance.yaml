@@ -1,6 +1,6 @@
 # reward=default with five times the arm-angle and action costs and ten times the action-change cost:
-# the balance is a near-zero-cost state in reward=default, so a limit cycle of 0.3 rad on the arm and
-# 13 V on the motor costs ~0.01 per step there, below what a critic resolves; here ~0.1 (BENCHMARKS.md).
+# the balance is a near-zero-cost state in reward=default, so a limit cycle on the arm and the motor
+# voltage costs there less than a critic resolves; here ten times more (docs/reward.md, BENCHMARKS.md).
 # rip-train's default. The swing-up still pays: hanging costs 1.97 per step, a full-voltage swing 0.05.
 arm_angle: 0.5             # alpha1 (1/rad^2): keeps the arm centred while balancing (default: 0.1)
 pendulum_angle: 0.2        # alpha2 (1/rad^2), phi wrapped to [-pi, pi)

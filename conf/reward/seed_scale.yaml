@@ -1,8 +1,8 @@
 # Weights of eq. 20 on the seed's return scale: with these the seed's stopping
 # rule (mean return >= 860 over a window of 10 episodes, train.stop_return=860)
 # means reliable swing-up and balance (docs/reward.md has the arithmetic and the
-# measured returns). TD3 did not learn to swing up with them within 600k frames
-# (BENCHMARKS.md): hanging still earns 70 % of upright, so the critic's action
+# measured returns). TD3 did not learn to swing up with them (BENCHMARKS.md,
+# the paper ablation): hanging still earns 70 % of upright, so the critic's action
 # differences drown in its value. Use with train.stop_return=860.
 # - upright, centred and still earns the baseline, 1 per step (max return 1000);
 # - hanging costs 0.03 pi^2 = 0.30 per step: an episode that never swings up
