@@ -36,7 +36,6 @@ from torch import Tensor
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import InitTracker, RewardSum, TransformedEnv
-from torchrl.record.loggers import CSVLogger, Logger, TensorboardLogger
 from tqdm import tqdm
 
 from rip_torchrl.config import CONFIG_DIR, ConfigError, build_dataclass
@@ -58,6 +57,7 @@ from rip_torchrl.rl.run_directory import (
     truncate_csv_logs,
 )
 from rip_torchrl.rl.settings import CollectorConfig, Settings
+from rip_torchrl.rl.tracking import RunLogger, make_logger
 from rip_torchrl.task.reset import UprightCurriculum
 
 # What the losses read; everything else the env emits stays out of the buffer.
@@ -141,12 +141,6 @@ def make_replay_buffer(settings: Settings) -> TensorDictReplayBuffer:
     return TensorDictReplayBuffer(
         storage=LazyTensorStorage(settings.replay_buffer.capacity), batch_size=settings.replay_buffer.batch_size
     )
-
-
-def make_logger(settings: Settings, run_dir: Path) -> Logger:
-    if settings.logger.backend == "tensorboard":
-        return TensorboardLogger(exp_name="logs", log_dir=str(run_dir))
-    return CSVLogger(exp_name="logs", log_dir=str(run_dir))
 
 
 def evaluate(env: TransformedEnv, actor, seed: int) -> tuple[float, float]:
@@ -251,7 +245,7 @@ def _train(cfg: DictConfig, run_dir: Path) -> dict:
         # A run from a trained agent explores with it (and its noise) from the first frame.
         init_random_frames=0 if initial else max(0, settings.collector.init_random_frames - progress.frames),
     )
-    logger = make_logger(settings, run_dir)
+    logger = make_logger(settings.logger, run_dir, OmegaConf.to_container(cfg, resolve=True))
     eval_env = make_env(cfg, batch_size=(settings.train.eval_episodes,))
     to_transitions = NStepTransitions(settings.replay_buffer.n_steps, settings.algo.gamma)
     stored_keys = transition_keys(settings.algo) + to_transitions.added_keys
@@ -298,6 +292,7 @@ def _train(cfg: DictConfig, run_dir: Path) -> dict:
                 break
     collector.shutdown()
     meter.close()
+    logger.close()
     checkpoint.atomic_save(learner.actor_state(progress.frames), run_dir / FINAL_ACTOR)
     checkpoint.atomic_save(learner.agent_state(progress.frames), run_dir / FINAL_AGENT)
     summary = run_summary(reason, progress)
@@ -383,13 +378,13 @@ class TrainingMeter:
         self.progress.elapsed_s += now - self.last_tick
         self.last_tick = now
 
-    def log_evaluation(self, logger: Logger, eval_return: float) -> None:
+    def log_evaluation(self, logger: RunLogger, eval_return: float) -> None:
         progress = self.progress
         logger.log_scalar("eval/return", eval_return, step=progress.frames)
         logger.log_scalar("eval/success_rate", progress.last_eval_success, step=progress.frames)
         logger.log_scalar("eval/elapsed_s", progress.elapsed_s, step=progress.frames)
 
-    def log_training(self, logger: Logger, losses: dict[str, Tensor]) -> None:
+    def log_training(self, logger: RunLogger, losses: dict[str, Tensor]) -> None:
         progress, frames = self.progress, self.progress.frames
         for name, value in losses.items():
             logger.log_scalar(f"train/{name}", value.item(), step=frames)

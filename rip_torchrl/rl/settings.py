@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 from dataclasses import dataclass
 
 from omegaconf import DictConfig
@@ -54,14 +55,25 @@ class OptimConfig:
     grad_clip: float
 
 
+TRACKING_BACKENDS = ("csv", "tensorboard", "wandb", "mlflow")
+
+
 @dataclass(frozen=True)
 class LoggerConfig:
+    """`logs/scalars/*.csv` always; `backend` adds a tracker beside them (rl/tracking.py)."""
+
     backend: str
     log_every_frames: int
+    project: str = "rip_torchrl"  # the wandb project, the mlflow experiment
+    offline: bool = True  # wandb: write the run under <run dir>/wandb (`wandb sync` uploads it later)
+    tracking_uri: str | None = None  # mlflow: a server or database; None = sqlite in the run directory
 
     def __post_init__(self) -> None:
-        if self.backend not in ("csv", "tensorboard"):
-            raise ValueError(f"backend = {self.backend!r}: expected 'csv' or 'tensorboard'")
+        if self.backend not in TRACKING_BACKENDS:
+            raise ValueError(f"backend = {self.backend!r}: expected one of {', '.join(TRACKING_BACKENDS)}")
+        if self.backend != "csv" and importlib.util.find_spec(self.backend) is None:
+            raise ValueError(f"backend = {self.backend}: the {self.backend} package is not installed "
+                             "(pip install 'rip_torchrl[tracking]', or logger=csv)")  # fmt: skip
 
 
 @dataclass(frozen=True)

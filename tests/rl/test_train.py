@@ -65,10 +65,32 @@ def test_smoke_training_through_the_cli(tmp_path, algo):
     assert all(torch.isfinite(torch.tensor(values)))
 
 
-def test_tensorboard_logger_writes_event_files(tmp_path):
-    result = _run(tmp_path, "logger=tensorboard", "train.max_frames=256")
+def _tracked_scalars(backend: str, run_dir: Path) -> set[str]:
+    """The scalar names `backend`'s tracker recorded for the run in `run_dir` (read back from its files)."""
+    if backend == "tensorboard":
+        from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+        (events,) = (run_dir / "logs").glob("events.out.tfevents.*")
+        return set(EventAccumulator(str(events)).Reload().Tags()["scalars"])
+    if backend == "mlflow":
+        from mlflow.tracking import MlflowClient
+
+        client = MlflowClient(f"sqlite:///{run_dir / 'mlflow.db'}")
+        (run,) = client.search_runs([client.get_experiment_by_name("rip_torchrl").experiment_id])
+        assert run.data.params["seed"] == "0" and run.data.params["algo.name"] == "td3"  # the run's config
+        return set(run.data.metrics)
+    # wandb keeps its offline runs in a binary log that only its service reads; the names are in it verbatim
+    (record,) = (run_dir / "wandb").glob("offline-run-*/run-*.wandb")
+    data = record.read_bytes()
+    return {name for name in ("eval/success_rate", "train/loss_qvalue", "train/episodes") if name.encode() in data}
+
+
+@pytest.mark.parametrize("backend", ["tensorboard", "mlflow", "wandb"])
+def test_a_tracker_logs_beside_the_csv_files_that_rip_eval_and_rip_export_read(tmp_path, backend):
+    result = _run(tmp_path, f"logger={backend}", "train.max_frames=256", "logger.log_every_frames=128")
     assert result.returncode == 0, result.stderr[-3000:]
-    assert list((tmp_path / "logs").rglob("events.out.tfevents.*"))
+    assert (tmp_path / "logs" / "scalars" / "eval" / "success_rate.csv").is_file()
+    assert {"eval/success_rate", "train/loss_qvalue", "train/episodes"} <= _tracked_scalars(backend, tmp_path)
 
 
 @pytest.mark.parametrize(
