@@ -1,8 +1,16 @@
-"""Typed views of the training config groups, checked before any training starts."""
+"""Typed views of the training config groups, checked before any training starts.
+
+How old runs stay readable: every option added after the first runs were saved has, as its dataclass
+default, the value that does what runs did before it existed (no critic LayerNorm, no averaged actor, no
+curriculum, no smoothness penalty, one-step targets, ...); the YAML files hold today's values. A run's saved
+`.hydra/config.yaml` that lacks a key therefore resumes, evaluates and exports as it was trained
+(tests/rl/test_settings.py reads such a config).
+"""
 
 from __future__ import annotations
 
 import importlib.util
+import math
 from dataclasses import dataclass
 
 from omegaconf import DictConfig
@@ -83,7 +91,6 @@ class TrainConfig:
     max_episodes: int
     window: int
     stop_return: float
-    stop_success_rate: float
     max_frames: int
     eval_every_frames: int
     eval_episodes: int
@@ -93,6 +100,9 @@ class TrainConfig:
     # frames during which only the critics learn: after init_from=<an actor file>, fresh critics first learn
     # the loaded actor's values, so that its first updates do not follow a random critic (older configs: 0)
     actor_hold_frames: int = 0
+    # stop once an evaluation's success rate reaches this (older configs: never, only the window return,
+    # max_episodes and max_frames stopped a run)
+    stop_success_rate: float = math.inf
 
 
 @dataclass(frozen=True)
