@@ -160,7 +160,7 @@ def throughput(args: argparse.Namespace, scratch: Path) -> list[str]:
     ratios = [a / b for a, b in zip(ours, theirs, strict=True)]
     rows.append(
         _row(
-            "rip-train / SB3 throughput (goal >= 2)",
+            "rip-train / SB3 throughput (goal: median >= 3x, every pair >= 2.5x)",
             f"{statistics.median(ratios):.2f}x ({min(ratios):.2f}-{max(ratios):.2f}) over {len(ratios)} "
             "back-to-back pairs",
         )
