@@ -138,9 +138,9 @@ def transition_keys(algo: AlgoConfig) -> tuple:
 
 
 def make_replay_buffer(settings: Settings) -> TensorDictReplayBuffer:
-    return TensorDictReplayBuffer(
-        storage=LazyTensorStorage(settings.replay_buffer.capacity), batch_size=settings.replay_buffer.batch_size
-    )
+    # No batch_size here: the loop draws all of a batch's mini-batches in one `sample(n)` call, which a
+    # constructor batch_size would answer with a UserWarning on every run.
+    return TensorDictReplayBuffer(storage=LazyTensorStorage(settings.replay_buffer.capacity))
 
 
 def evaluate(env: TransformedEnv, actor, seed: int) -> tuple[float, float]:
