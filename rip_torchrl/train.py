@@ -197,6 +197,9 @@ def check_config(cfg: DictConfig) -> None:
     make_base_env(cfg)
     if cfg.get("init_from") and not cfg.get("resume"):
         fine_tune.initial_agent_file(cfg.init_from)  # read once, in _train
+    if cfg.algo.get("anchor_weight") and not cfg.get("init_from"):
+        raise ConfigError(f"algo.anchor_weight = {cfg.algo.anchor_weight}: pulls the actor toward the one it "
+                          "started from, so it needs init_from=<run dir | .pt>")  # fmt: skip
 
 
 def remove_unused_run_directory(cfg: DictConfig) -> None:

@@ -37,3 +37,6 @@ smoothness_observation_std: [0.01, 0.01, 0.3, 0.01, 0.01, 0.3, 0.0]
 # Asymmetric actor-critic (ours): the critics also read the env's `privileged` key (true state with the motor
 # current, the episode's parameters and latency); the exported actor sees only the observation.
 critic_privileged: true
+# Fine-tuning (init_from=): the actor's loss adds anchor_weight * mean (pi(s) - pi_init(s))^2, pi_init the
+# starting agent's averaged actor (rip_torchrl/rl/fine_tune.py). 0 = off.
+anchor_weight: 0.0

@@ -68,6 +68,9 @@ class AlgoConfig:
     # The critics' hidden layers; empty: the actor's (`hidden_sizes`). Only the actor is exported, so the
     # critics may be wider than the seed's 64-64 at no cost on the microcontroller.
     critic_hidden_sizes: tuple[int, ...] = ()
+    # Fine-tuning (init_from): the actor's loss adds anchor_weight * mean (pi(s) - pi_init(s))^2 over the
+    # replayed observations, pi_init the init_from agent's averaged actor (rl/fine_tune.py); 0 = off.
+    anchor_weight: float = 0.0
 
     def __post_init__(self) -> None:
         if self.name not in ALGORITHM_TABLE:
@@ -76,6 +79,10 @@ class AlgoConfig:
             raise ValueError(f"gamma = {self.gamma}: must be in (0, 1)")
         if self.policy_delay < 1:
             raise ValueError(f"policy_delay = {self.policy_delay}: must be >= 1")
+        if self.anchor_weight < 0:
+            raise ValueError(f"anchor_weight = {self.anchor_weight}: must be >= 0")
+        if self.anchor_weight and ALGORITHM_TABLE[self.name].stochastic_actor:
+            raise ValueError("anchor_weight: the anchor is for the deterministic actors (td3, ddpg)")
         if self.exploration not in EXPLORATION_NOISES:
             raise ValueError(f"exploration = {self.exploration!r}: expected one of {', '.join(EXPLORATION_NOISES)}")
         if self.exploration_correlation_steps < 1:

@@ -6,15 +6,23 @@ actor and target actor start from too (and, from `last.pt` on request, the repla
 (`best.pt`, `actor.pt`) brings the actor alone, and the critics start fresh. The new run has its own
 directory, counters and schedule; its config records `init_from`, and `rip-export` copies that config
 into the export.
+
+`algo.anchor_weight` > 0 keeps the fine-tuned actor near where it started (`make_anchor_penalty`, as TD3+BC
+keeps an actor near its data): a fresh replay buffer of near-deterministic transitions gives the critics
+little to say about other actions, and without the anchor the actor followed them away from a policy that
+already worked (BENCHMARKS.md, fine-tuning).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from torch import nn
+import torch
+from tensordict import TensorDictBase
+from torch import Tensor, nn
 
 from rip_torchrl.rl import checkpoint
 from rip_torchrl.rl.checkpoint import CheckpointError
@@ -83,3 +91,16 @@ def load_replay_buffer(buffer: Any, initial: InitialAgent) -> None:
     if "replay_buffer" not in initial.state:
         raise CheckpointError(f"init_from_replay_buffer: {initial.path} holds no replay buffer (only last.pt does)")
     buffer.load_state_dict(initial.state["replay_buffer"])
+
+
+def make_anchor_penalty(anchor: nn.Module, weight: float) -> Callable[..., Tensor]:
+    """`penalty(sample, act)`: `weight` * mean (act(s) - anchor(s))^2 over the sample's observations, with
+    `anchor` the frozen starting actor's network (`Learner.anchor`)."""
+
+    def penalty(sample: TensorDictBase, act: Callable[[Tensor], Tensor]) -> Tensor:
+        observation = sample["observation"]
+        with torch.no_grad():
+            target = anchor(observation)
+        return weight * (act(observation) - target).pow(2).mean()
+
+    return penalty

@@ -9,6 +9,7 @@ writer and reader of what a checkpoint holds of it (`rl/checkpoint.py` writes th
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -22,6 +23,7 @@ from torchrl.data import TensorSpec
 
 from rip_torchrl.rl import fine_tune
 from rip_torchrl.rl.agents import (
+    AlgoConfig,
     actor_parameters,
     critic_loss_keys,
     critic_parameters,
@@ -50,9 +52,12 @@ class Learner:
         self.actor_optimizer = torch.optim.Adam(actor_parameters(self.loss), lr=optim.actor_lr)
         self.critic_optimizer = torch.optim.Adam(critic_parameters(algo, self.loss), lr=optim.critic_lr)
         self.averaged_actor = AveragedActor(self.actor, algo.actor_average_tau)
+        # algo.anchor_weight: a frozen copy of the starting actor (the init_from agent's averaged actor,
+        # loaded by make_learner; a resume restores it from last.pt)
+        self.anchor = copy.deepcopy(self.actor).requires_grad_(False) if algo.anchor_weight else None
         self._gradient_step = make_update(
             self.loss, self.actor_optimizer, self.critic_optimizer, critic_loss_keys(algo), optim.grad_clip,
-            settings.train.compile_update, make_smoothness_penalty(algo, self.actor.module),
+            settings.train.compile_update, actor_penalties(algo, self.actor.module, self.anchor),
             critic_loss=make_critic_loss(algo, self.loss),
         )  # fmt: skip
 
@@ -75,17 +80,22 @@ class Learner:
         return actor_file_state(self.averaged_actor.module.state_dict(), self.settings.algo, frames)
 
     def agent_state(self, frames: int) -> dict[str, Any]:
+        anchor = {} if self.anchor is None else {"anchor": self.anchor.state_dict()}
         return {**self.actor_state(frames), "loss": self.loss.state_dict(),
                 "actor_optimizer": self.actor_optimizer.state_dict(),
-                "critic_optimizer": self.critic_optimizer.state_dict()}  # fmt: skip
+                "critic_optimizer": self.critic_optimizer.state_dict(), **anchor}  # fmt: skip
 
     def load_agent_state(self, state: dict[str, Any], fine_tuning_from: Path | None = None) -> None:
         """Continue from an `agent_state` (or a last.pt). From another run (`fine_tuning_from`, init_from)
         the trained actor restarts at that run's averaged actor; a resume restores it exactly."""
         if fine_tuning_from is None:
             self.loss.load_state_dict(state["loss"])
+            if self.anchor is not None:
+                self.anchor.load_state_dict(state["anchor"])
         else:
             fine_tune.load_into(self.loss, fine_tune.from_averaged_actor(state), "agent", fine_tuning_from)
+            if self.anchor is not None:
+                self.anchor.load_state_dict(state["actor"])
         self.actor_optimizer.load_state_dict(state["actor_optimizer"])
         self.critic_optimizer.load_state_dict(state["critic_optimizer"])
         self.load_average(state.get("actor"))
@@ -109,15 +119,32 @@ def make_learner(settings: Settings, action_spec: TensorSpec, initial: fine_tune
     return learner
 
 
+ActorPenalty = Callable[[TensorDictBase, Callable[[Tensor], Tensor]], Tensor]
+
+
+def actor_penalties(algo: AlgoConfig, actor_network: torch.nn.Module, anchor: torch.nn.Module | None,
+                    ) -> dict[str, ActorPenalty]:  # fmt: skip
+    """The terms added to the actor's loss, by logged name: the smoothness penalties (rl/smoothness.py) and,
+    when fine-tuning with `algo.anchor_weight`, the pull toward the starting actor `anchor`."""
+    penalties = {}
+    smoothness = make_smoothness_penalty(algo, actor_network)
+    if smoothness is not None:
+        penalties["loss_smoothness"] = smoothness
+    if anchor is not None:
+        penalties["loss_anchor"] = fine_tune.make_anchor_penalty(anchor.module, algo.anchor_weight)
+    return penalties
+
+
 def make_update(loss, actor_optimizer, critic_optimizer, critic_keys: tuple[str, ...], grad_clip: float,
-                compile_update: bool, actor_penalty: Callable[[TensorDictBase], Tensor] | None = None, *,
+                compile_update: bool, penalties: dict[str, ActorPenalty] | None = None, *,
                 critic_loss: Callable[[TensorDictBase], dict[str, Tensor]],
                 ) -> Callable[[TensorDictBase, bool], dict[str, Tensor]]:  # fmt: skip
     """`update(sample, update_actor)`: one critic step, and with `update_actor` one actor step too.
 
     `loss(sample)` gives every term; `critic_loss(sample)` (`make_critic_loss`) only the
-    `critic_keys` terms, which is all a step without the actor needs. `actor_penalty(sample)` (the
-    smoothness terms) is added to the actor's loss and logged as `loss_smoothness`.
+    `critic_keys` terms, which is all a step without the actor needs. Each of `penalties`
+    (`actor_penalties`: `penalty(sample, act)`, `act` the actor's network) is added to the actor's loss
+    and logged under its name.
 
     TorchRL's losses detach the critic inside the actor loss and the actor inside the critic target, so
     the gradient of the sum gives each network its own; stepping before the gradient is complete would
@@ -130,7 +157,7 @@ def make_update(loss, actor_optimizer, critic_optimizer, critic_keys: tuple[str,
       each, and runs the backward through the autograd engine): ~1.5x faster per update (BENCHMARKS.md), the
       same arithmetic (tests/rl/test_update.py compares it with the eager step for td3, ddpg and sac).
     """
-    loss_terms = _loss_terms(loss, critic_loss, critic_keys, actor_penalty)
+    loss_terms = _loss_terms(loss, critic_loss, critic_keys, penalties or {})
     if not compile_update:
         return _eager_update(loss_terms, actor_optimizer, critic_optimizer, grad_clip)
     return _compiled_update(loss, loss_terms, actor_optimizer, critic_optimizer, grad_clip)
@@ -139,17 +166,18 @@ def make_update(loss, actor_optimizer, critic_optimizer, critic_keys: tuple[str,
 LossTerms = Callable[..., dict[str, Tensor]]
 
 
-def _loss_terms(loss, critic_loss, critic_keys: tuple[str, ...], actor_penalty) -> LossTerms:
-    """`terms(sample, update_actor, act=None)`: the logged terms; the penalty evaluates the actor as `act`
-    if given (else its own module)."""
+def _loss_terms(loss, critic_loss, critic_keys: tuple[str, ...], penalties: dict[str, ActorPenalty]) -> LossTerms:
+    """`terms(sample, update_actor, act=None)`: the logged terms; the penalties evaluate the actor as `act`
+    if given (else its own network)."""
+    actor_network = loss.actor_network.module
 
     def terms(sample: TensorDictBase, update_actor: bool, act: Callable[[Tensor], Tensor] | None = None):
         if not update_actor:
             return critic_loss(sample)
         values = loss(sample)
         logged = {key: values[key] for key in (*critic_keys, "loss_actor")}
-        if actor_penalty is not None:
-            logged["loss_smoothness"] = actor_penalty(sample) if act is None else actor_penalty(sample, act)
+        for name, penalty in penalties.items():
+            logged[name] = penalty(sample, actor_network if act is None else act)
         return logged
 
     return terms

@@ -28,6 +28,7 @@ KEYS_FIXED_BY_A_CHECKPOINT = (
     "algo.critic_hidden_sizes",
     "algo.critic_layer_norm",
     "algo.critic_privileged",
+    "algo.anchor_weight",
     "replay_buffer.",
     "collector.num_envs",
     "collector.frames_per_batch",

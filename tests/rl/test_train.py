@@ -322,6 +322,37 @@ def test_init_from_an_actor_file_loads_the_actor_and_fresh_critics(tmp_path):
     assert not all(torch.equal(fresh_critics[key], value) for key, value in trained_critics.items())
 
 
+def test_the_anchor_keeps_a_fine_tuned_actor_near_the_one_it_started_from(tmp_path):
+    source = tmp_path / "source"
+    assert _run(source, "train.max_frames=384").returncode == 0
+    started_from = checkpoint.load(source / "agent.pt")["actor"]  # the averaged actor a fine-tune starts at
+    observations = checkpoint.load(source / "last.pt")["replay_buffer"]["_storage"]["_storage"]["observation"]
+    algo = build_dataclass(AlgoConfig, compose_config([]).algo, "algo")
+    spec = make_env(compose_config([])).action_spec_unbatched
+
+    def actions(weights: dict) -> torch.Tensor:
+        actor = make_actor(algo, spec)
+        actor.load_state_dict(weights)
+        return actor.module(observations[:384]).detach()
+
+    drift = {}
+    for weight in (0.0, 1000.0):
+        run = tmp_path / f"anchor_{weight:g}"
+        result = _run(
+            run,
+            f"init_from={source}",
+            f"algo.anchor_weight={weight}",
+            "train.max_frames=512",
+            "algo.actor_average_tau=1.0",
+        )  # fmt: skip  (the saved actor is the trained one)
+        assert result.returncode == 0, result.stderr[-3000:]
+        drift[weight] = (actions(checkpoint.load(run / "actor.pt")["actor"]) - actions(started_from)).abs().mean()
+    anchored = checkpoint.load(tmp_path / "anchor_1000" / "last.pt")
+    assert all(torch.equal(anchored["anchor"][key], value) for key, value in started_from.items())
+    assert (tmp_path / "anchor_1000" / "logs" / "scalars" / "train" / "loss_anchor.csv").is_file()
+    assert drift[1000.0] < 0.2 * drift[0.0], drift
+
+
 @pytest.mark.parametrize(
     ("overrides", "message"),
     [
@@ -329,6 +360,8 @@ def test_init_from_an_actor_file_loads_the_actor_and_fresh_critics(tmp_path):
         (["init_from={tmp}"], "init_from = {tmp}: a directory without last.pt, agent.pt, best.pt"),
         (["init_from={tmp}/source", "algo.hidden_sizes=[32,32]"],
          "init_from = {tmp}/source/last.pt: its agent does not fit this run's algo"),
+        (["algo.anchor_weight=1.0"], "algo.anchor_weight = 1.0: pulls the actor toward the one it started from, "
+         "so it needs init_from=<run dir | .pt>"),
     ],
 )  # fmt: skip
 def test_init_from_a_missing_or_mismatched_agent_is_one_line(tmp_path_factory, overrides, message):
