@@ -280,9 +280,17 @@ def _prefixed(state: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Te
     return {key[len(prefix) :]: value for key, value in state.items() if key.startswith(prefix)}
 
 
-def test_init_from_a_run_starts_a_new_run_from_every_piece_of_its_agent(tmp_path):
-    source, tuned, with_buffer = tmp_path / "source", tmp_path / "tuned", tmp_path / "with_buffer"
-    assert _run(source, "train.max_frames=384").returncode == 0
+@pytest.fixture(scope="module")
+def source_run(tmp_path_factory) -> Path:
+    """One finished 384-frame run that the init_from tests start from (they only read it)."""
+    source = tmp_path_factory.mktemp("init_from") / "source"
+    result = _run(source, "train.max_frames=384")
+    assert result.returncode == 0, result.stderr[-3000:]
+    return source
+
+
+def test_init_from_a_run_starts_a_new_run_from_every_piece_of_its_agent(tmp_path, source_run):
+    source, tuned, with_buffer = source_run, tmp_path / "tuned", tmp_path / "with_buffer"
     # No update in the new runs (their first update would come after 10k frames): what they save is what they loaded.
     no_updates = ("train.max_frames=32", "collector.init_random_frames=10000", "plant=qube_servo2")
     result = _run(tuned, f"init_from={source}", *no_updates)
@@ -307,9 +315,8 @@ def test_init_from_a_run_starts_a_new_run_from_every_piece_of_its_agent(tmp_path
     assert int(buffer["_storage"]["_len"]) == int(before["replay_buffer"]["_storage"]["_len"]) + 32
 
 
-def test_init_from_an_actor_file_loads_the_actor_and_fresh_critics(tmp_path):
-    source, tuned = tmp_path / "source", tmp_path / "tuned"
-    assert _run(source, "train.max_frames=384").returncode == 0
+def test_init_from_an_actor_file_loads_the_actor_and_fresh_critics(tmp_path, source_run):
+    source, tuned = source_run, tmp_path / "tuned"
     result = _run(tuned, f"init_from={source / 'best.pt'}", "train.max_frames=32", "collector.init_random_frames=10000")
     assert result.returncode == 0, result.stderr[-3000:]
     best = checkpoint.load(source / "best.pt")["actor"]
@@ -322,9 +329,8 @@ def test_init_from_an_actor_file_loads_the_actor_and_fresh_critics(tmp_path):
     assert not all(torch.equal(fresh_critics[key], value) for key, value in trained_critics.items())
 
 
-def test_the_anchor_keeps_a_fine_tuned_actor_near_the_one_it_started_from(tmp_path):
-    source = tmp_path / "source"
-    assert _run(source, "train.max_frames=384").returncode == 0
+def test_the_anchor_keeps_a_fine_tuned_actor_near_the_one_it_started_from(tmp_path, source_run):
+    source = source_run
     started_from = checkpoint.load(source / "agent.pt")["actor"]  # the averaged actor a fine-tune starts at
     observations = checkpoint.load(source / "last.pt")["replay_buffer"]["_storage"]["_storage"]["observation"]
     algo = build_dataclass(AlgoConfig, compose_config([]).algo, "algo")
@@ -364,15 +370,13 @@ def test_the_anchor_keeps_a_fine_tuned_actor_near_the_one_it_started_from(tmp_pa
          "so it needs init_from=<run dir | .pt>"),
     ],
 )  # fmt: skip
-def test_init_from_a_missing_or_mismatched_agent_is_one_line(tmp_path_factory, overrides, message):
-    tmp = tmp_path_factory.getbasetemp() / "init_from_errors"
-    if not (tmp / "source" / "last.pt").is_file():
-        assert _run(tmp / "source", "train.max_frames=128").returncode == 0
-    result = _run(tmp / "run", *(override.format(tmp=tmp) for override in overrides))
+def test_init_from_a_missing_or_mismatched_agent_is_one_line(tmp_path, source_run, overrides, message):
+    tmp = source_run.parent  # holds source/ and no agent of its own
+    result = _run(tmp_path / "run", *(override.format(tmp=tmp) for override in overrides))
     assert result.returncode == 1
     assert result.stderr.strip().splitlines()[-1].startswith("rip-train: error: " + message.format(tmp=tmp))
     assert "Traceback" not in result.stderr
-    assert not (tmp / "run").exists()
+    assert not (tmp_path / "run").exists()
 
 
 def test_the_training_evaluation_scores_an_actor_as_rip_eval_does(tmp_path):
