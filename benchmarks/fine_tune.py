@@ -1,18 +1,19 @@
 """Fine-tuning the shipped reference on hidden plants it fails on (issue 18's goal): `rip-train init_from=`.
 
-    python benchmarks/fine_tune.py [--candidates 20] [--plants 3] [--frames 20000]
+    python benchmarks/fine_tune.py [--candidates 32] [--plants 3] [--frames 20000] [--scratch 100000]
 
 Hidden plants as in benchmarks/sysid.py (the unmeasured parameters within +-30 % of seed_rip). On each,
 `rip-eval` of the reference on `env=identified` (the realistic model after rip-sysid: a few percent left)
-over 100 seeded resets; the first `--plants` on which it succeeds on fewer than half are fine-tuned with
+over 100 seeded resets; the `--plants` on which it succeeds least (below half where there are enough)
+are fine-tuned from its whole agent with the fine-tuning preset:
 
-    rip-train init_from=export/reference/training_run/best.pt env=identified plant.<key>=<value> ...
-              train.max_frames=<frames> train.eval_every_frames=5000 train.actor_hold_frames=5000
+    rip-train +experiment=fine_tune init_from=export/reference/training_run env=identified plant.<key>=<value> ...
+              train.max_frames=<frames> train.eval_every_frames=5000
 
-(the reference ships its actor, not its critics: they start fresh and learn while the actor is held).
-`--source <run dir | .pt>` starts from another agent instead (a run dir: its whole agent, critics
-included; `--hold 0`), with `--extra` overrides it was trained with, and `--scratch N` also trains one
-plant from scratch for N frames for comparison. Goal: >= 99 % within 20k frames and 3 min.
+`--source <run dir | .pt>` starts from another agent (an actor file: fresh critics, `--hold` frames of
+`train.actor_hold_frames`), `--extra` replaces the preset's overrides (`--extra` alone: the defaults), and
+`--scratch N` also trains the weakest plant from scratch for N frames (the default config) for comparison.
+Goal: >= 99 % within 20k frames and 3 min.
 """
 
 from __future__ import annotations
@@ -72,9 +73,14 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=20000)
     parser.add_argument("--scratch", type=int, default=0, help="frames of one from-scratch run (0: none)")
     parser.add_argument("--out", type=Path, default=Path("outputs/bench_fine_tune"))
-    parser.add_argument("--source", type=Path, default=REFERENCE / "training_run" / "best.pt")
-    parser.add_argument("--hold", type=int, default=5000, help="train.actor_hold_frames of the fine-tuning runs")
-    parser.add_argument("--extra", nargs="*", default=[], help="overrides for every run (the source's reward, ...)")
+    parser.add_argument("--source", type=Path, default=REFERENCE / "training_run")
+    parser.add_argument("--hold", type=int, default=0, help="train.actor_hold_frames of the fine-tuning runs")
+    parser.add_argument(
+        "--extra",
+        nargs="*",
+        default=["+experiment=fine_tune"],
+        help="overrides for every fine-tuning run (default: the fine-tuning preset)",
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     prior = load_plant("seed_rip")
@@ -88,7 +94,7 @@ def main() -> None:
     # The plants it fails on most (below half where there are enough of them).
     chosen = sorted(candidates, key=lambda candidate: candidate[2])[: args.plants]
     for seed, overrides, success in chosen:
-        curve, seconds = train(args.out / f"plant_{seed}", [*overrides, *args.extra], args.frames, args.source,
+        curve, seconds = train(args.out / f"plant_{seed}", [*args.extra, *overrides], args.frames, args.source,
                                args.hold)  # fmt: skip
         first = next((frames for frames, rate in curve if rate >= 0.99), None)
         rates = [f"{rate:.0%}" for _, rate in curve]
