@@ -3,7 +3,8 @@ frames_per_batch: 64       # env steps per collector batch (all envs together)
 # torch.compile the training envs' RK4 period (the evaluation env keeps env.compile_dynamics): with 16
 # envs it is most of collection's speed-up (BENCHMARKS.md, Training).
 compile_dynamics: true
-init_random_frames: 5000   # uniformly random actions before the policy acts
+init_random_frames: 5056   # uniformly random actions before the policy acts (79 batches of 64: the collector
+                           # rounds up to whole batches, and warns on every run when this is not one)
 # Table II's "learning frequency 1" (learn at every env step) with two mini-batch steps each time (ours):
 # with the averaged actor more seeds reach 100 % sooner than with one step (BENCHMARKS.md, Training).
 # The throughput bench compares at 1.0, as SB3 runs.
