@@ -57,7 +57,7 @@ from rip_torchrl.rl.run_directory import (
     truncate_csv_logs,
 )
 from rip_torchrl.rl.settings import CollectorConfig, Settings
-from rip_torchrl.rl.tracking import RunLogger, make_logger
+from rip_torchrl.rl.tracking import LOG_DIR_NAME, RunLogger, make_logger
 from rip_torchrl.task.reset import UprightCurriculum
 
 # What the losses read; everything else the env emits stays out of the buffer.
@@ -314,7 +314,7 @@ def resume_from_last_checkpoint(run_dir: Path, learner: Learner, buffer: TensorD
     torch.set_rng_state(state["torch_rng"])
     env.base_env.set_seed(int(state["env_seed"]))
     # Rows logged after the checkpoint were lost with the process that wrote them; they come again.
-    truncate_csv_logs(run_dir / "logs", progress.frames)
+    truncate_csv_logs(run_dir / LOG_DIR_NAME, progress.frames)
     return progress
 
 

@@ -16,11 +16,11 @@ from rip_torchrl.errors import RipError
 from rip_torchrl.evaluation.files import atomic_path
 from rip_torchrl.evaluation.metrics import ARM_TRAVEL
 from rip_torchrl.evaluation.rollout import Trajectories
+from rip_torchrl.rl.tracking import SCALARS_DIR
 from rip_torchrl.task.reward import wrap_angle
 from rip_torchrl.task.success import UPRIGHT_THRESHOLD
 
-# Where rip-train's CSV logger writes the scalars (`logs/scalars/<name>.csv`, rows "frames,value").
-TRAIN_SCALARS = Path("logs") / "scalars" / "train"
+TRAIN_SCALARS = SCALARS_DIR / "train"
 # rip-train logs this placeholder window mean before the window holds `train.window` episodes.
 _NO_WINDOW_YET = -1e8
 

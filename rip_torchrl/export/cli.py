@@ -53,6 +53,7 @@ from rip_torchrl.interface.manifest import MANIFEST_NAME, sha256_of
 from rip_torchrl.interface.observation import OBSERVATION_KEYS
 from rip_torchrl.processes import end_with_launcher
 from rip_torchrl.rl.run_directory import adopt_the_trained_plant
+from rip_torchrl.rl.tracking import SCALARS_DIR
 
 FLOAT_ONNX_NAME = "actor.onnx"
 QDQ_ONNX_NAME = "actor_int8_qdq.onnx"
@@ -177,7 +178,7 @@ def error_stats(values: np.ndarray, reference: np.ndarray) -> dict[str, float]:
 def training_summary(run_dir: Path) -> dict[str, dict[str, float]]:
     """Last and best value of each scalar rip-train logged (`logs/scalars/<group>/<name>.csv`, rows step,value)."""
     summary: dict[str, dict[str, float]] = {}
-    for path in sorted((run_dir / "logs" / "scalars").glob("*/*.csv")):
+    for path in sorted((run_dir / SCALARS_DIR).glob("*/*.csv")):
         rows = []
         with path.open() as handle:
             for row in csv.reader(handle):

@@ -22,7 +22,10 @@ from torchrl.record.loggers import Logger, MLFlowLogger, get_logger
 
 from rip_torchrl.rl.settings import LoggerConfig
 
-LOG_DIR_NAME = "logs"  # <run dir>/logs/scalars/<group>/<name>.csv (evaluation/plots.py, export/cli.py read it)
+LOG_DIR_NAME = "logs"
+# <run dir>/logs/scalars/<group>/<name>.csv, rows "frames,value": CSVLogger's layout, which rip-eval's training
+# curve (evaluation/plots.py), rip-export's manifest (export/cli.py) and a resume (train.py) read
+SCALARS_DIR = Path(LOG_DIR_NAME) / "scalars"
 
 
 class RunLogger:
