@@ -12,7 +12,7 @@ import sys
 import tempfile
 import typing
 from collections.abc import Collection, Mapping, Sequence
-from dataclasses import fields
+from dataclasses import MISSING, fields
 from pathlib import Path
 from typing import Any
 
@@ -224,6 +224,11 @@ def build_dataclass(cls: type, node: Any, group: str) -> Any:
     """`cls(**node)`, with unknown keys and bad values reported as `group.key`."""
     values = to_mapping(node)
     check_known_keys(group, values, {f.name for f in fields(cls)})
+    missing = [
+        f.name for f in fields(cls) if f.name not in values and f.default is MISSING and f.default_factory is MISSING
+    ]
+    if missing:
+        raise ConfigError(f"{group}: missing key(s) {', '.join(missing)}")
     hints = typing.get_type_hints(cls)
     for key, value in values.items():
         if isinstance(value, list):

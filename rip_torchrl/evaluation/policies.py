@@ -35,6 +35,8 @@ from rip_torchrl.errors import RipError
 from rip_torchrl.interface.observation import OBSERVATION_DIM
 from rip_torchrl.rl import checkpoint
 from rip_torchrl.rl.agents import AlgoConfig, make_actor
+from rip_torchrl.rl.run_directory import saved_run_config
+from rip_torchrl.rl.settings import migrate_run_config
 
 POLICY_KINDS = ("checkpoint", "onnx", "int8", "c", "baseline")
 # A run directory's actor files, in the order `policy=checkpoint path=<run dir>` looks for them.
@@ -167,16 +169,19 @@ def load_checkpoint_actor(path: Path, env: TransformedEnv) -> ActorPolicy:
 
 
 def _algo_config(file: Path, payload: dict) -> AlgoConfig:
-    """The actor's architecture: the run's `.hydra/config.yaml`, else what the checkpoint saved with it."""
-    run_config = file.parent / ".hydra" / "config.yaml"
-    if run_config.is_file():
-        node, source = OmegaConf.load(run_config).get("algo"), str(run_config)
+    """The actor's architecture: the run's `.hydra/config.yaml`, else what the checkpoint saved with it
+    (either migrated to today's options)."""
+    saved = saved_run_config(file)
+    if saved is not None:
+        node, source = saved[0].get("algo"), str(saved[1])
     else:
         node, source = payload.get("algo") or payload.get("config", {}).get("algo"), str(file)
     if node is None:
-        raise PolicyError(f"{file}: no `algo` section (looked in {run_config} and in the checkpoint)")
+        raise PolicyError(
+            f"{file}: no `algo` section (looked in {file.parent / '.hydra' / 'config.yaml'} and in the checkpoint)"
+        )
     try:
-        return build_dataclass(AlgoConfig, node, f"{source}: algo")
+        return build_dataclass(AlgoConfig, migrate_run_config(OmegaConf.create({"algo": node})).algo, f"{source}: algo")
     except ConfigError as error:
         raise PolicyError(str(error)) from None
 

@@ -51,26 +51,23 @@ class AlgoConfig:
     loss_function: str
     hidden_sizes: tuple[int, ...]
     # Action-smoothness penalties on the actor loss (rip_torchrl/rl/smoothness.py); 0 turns one off.
-    # The defaults are off so that runs started before these keys existed resume unchanged.
-    smoothness_spatial_weight: float = 0.0
-    smoothness_temporal_weight: float = 0.0
-    smoothness_observation_std: tuple[float, ...] = (0.0,) * OBSERVATION_DIM  # spatial perturbation per feature
-    # LayerNorm after each hidden layer of the critics (not the actor, which is exported as the seed's
-    # network); off by default for the same reason as the smoothness weights.
-    critic_layer_norm: bool = False
+    smoothness_spatial_weight: float
+    smoothness_temporal_weight: float
+    smoothness_observation_std: tuple[float, ...]  # spatial perturbation per observation feature
+    # LayerNorm after each hidden layer of the critics (not the actor, which is exported as the seed's network).
+    critic_layer_norm: bool
     # The evaluated and shipped actor is a Polyak average of the trained one (rl/averaging.py); 1.0 is
-    # the trained actor itself, which is what runs started before this key existed resume with.
-    actor_average_tau: float = 1.0
+    # the trained actor itself.
+    actor_average_tau: float
     # Asymmetric actor-critic: the critics also read the env's `privileged` key (true state with the
-    # current, the episode's parameters and latency); the actor, which is exported, sees only the
-    # observation. Off for runs started before the key existed.
-    critic_privileged: bool = False
+    # current, the episode's parameters and latency); the actor, which is exported, sees only the observation.
+    critic_privileged: bool
     # The critics' hidden layers; empty: the actor's (`hidden_sizes`). Only the actor is exported, so the
     # critics may be wider than the seed's 64-64 at no cost on the microcontroller.
-    critic_hidden_sizes: tuple[int, ...] = ()
+    critic_hidden_sizes: tuple[int, ...]
     # Fine-tuning (init_from): the actor's loss adds anchor_weight * mean (pi(s) - pi_init(s))^2 over the
     # replayed observations, pi_init the init_from agent's averaged actor (rl/fine_tune.py); 0 = off.
-    anchor_weight: float = 0.0
+    anchor_weight: float
 
     def __post_init__(self) -> None:
         if self.name not in ALGORITHM_TABLE:

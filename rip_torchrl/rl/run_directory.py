@@ -12,6 +12,7 @@ from types import TracebackType
 from omegaconf import DictConfig, OmegaConf
 
 from rip_torchrl.errors import RipError
+from rip_torchrl.rl.settings import migrate_run_config
 
 LOCK_NAME = ".lock"
 # Overrides a resume refuses: they change the networks, the buffer's contents or their meaning (rewards,
@@ -129,10 +130,11 @@ def _step(line: str) -> float:
 
 
 def saved_run_config(path: Path) -> tuple[DictConfig, Path] | None:
-    """The `.hydra/config.yaml` of the run a checkpoint file or run directory belongs to, and its path."""
+    """The `.hydra/config.yaml` of the run a checkpoint file or run directory belongs to (migrated to today's
+    options: `migrate_run_config`), and its path."""
     run_dir = path if path.is_dir() else path.parent
     saved = run_dir / ".hydra" / "config.yaml"
-    return (OmegaConf.load(saved), saved) if saved.is_file() else None  # type: ignore[return-value]
+    return (migrate_run_config(OmegaConf.load(saved)), saved) if saved.is_file() else None  # type: ignore[arg-type]
 
 
 def adopt_the_trained_plant(cfg: DictConfig, checkpoint: Path, overrides: Sequence[str]) -> str | None:

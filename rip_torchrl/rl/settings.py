@@ -1,10 +1,11 @@
-"""Typed views of the training config groups, checked before any training starts.
+"""Typed views of the training config groups, checked before any training starts, and the one migration of
+an old run's saved config.
 
-How old runs stay readable: every option added after the first runs were saved has, as its dataclass
-default, the value that does what runs did before it existed (no critic LayerNorm, no averaged actor, no
-curriculum, no smoothness penalty, one-step targets, ...); the YAML files hold today's values. A run's saved
-`.hydra/config.yaml` that lacks a key therefore resumes, evaluates and exports as it was trained
-(tests/rl/test_settings.py reads such a config).
+Today's values live in `conf/`: a default here is only for an option that some files leave out (a
+tracker's own settings, which `logger=csv` has none of), never a value that contradicts them. A run saved
+before an option existed lacks its key; `migrate_run_config` fills it with the value that does what that
+run did (no critic LayerNorm, no averaged actor, no curriculum, ...: `VALUES_BEFORE_THE_OPTION`), so the
+run resumes, evaluates and exports as it was trained (tests/rl/test_settings.py reads such a config).
 """
 
 from __future__ import annotations
@@ -12,11 +13,46 @@ from __future__ import annotations
 import importlib.util
 import math
 from dataclasses import dataclass
+from typing import Any
 
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from rip_torchrl.config import build_dataclass
+from rip_torchrl.interface.observation import OBSERVATION_DIM
 from rip_torchrl.rl.agents import AlgoConfig
+
+# Each option added after the first runs were saved, with the value that does what a run did before the
+# option existed. A new option goes here and in its conf/ file, never as a dataclass default.
+VALUES_BEFORE_THE_OPTION: dict[str, Any] = {
+    "algo.smoothness_spatial_weight": 0.0,
+    "algo.smoothness_temporal_weight": 0.0,
+    "algo.smoothness_observation_std": [0.0] * OBSERVATION_DIM,
+    "algo.critic_layer_norm": False,
+    "algo.actor_average_tau": 1.0,  # the trained actor itself was evaluated and saved
+    "algo.critic_privileged": False,
+    "algo.critic_hidden_sizes": [],  # the actor's widths
+    "algo.anchor_weight": 0.0,
+    "collector.upright_start_fraction": 0.0,
+    "collector.upright_start_pendulum_angle": [-0.3, 0.3],
+    "collector.upright_start_arm_velocity": [0.0, 0.0],
+    "collector.upright_start_pendulum_velocity": [0.0, 0.0],
+    "collector.compile_dynamics": False,
+    "collector.edge_weighted_randomization": False,
+    "replay_buffer.n_steps": 1,
+    "train.actor_hold_frames": 0,
+    "train.stop_success_rate": math.inf,  # only the window return, max_episodes and max_frames stopped a run
+}
+
+
+def migrate_run_config(saved: DictConfig) -> DictConfig:
+    """A copy of a run's saved config with each option it predates set to `VALUES_BEFORE_THE_OPTION`; the
+    keys it holds are kept. Groups absent from `saved` stay absent (a checkpoint may save `algo` alone)."""
+    migrated = OmegaConf.create(OmegaConf.to_container(saved))
+    for dotted, value in VALUES_BEFORE_THE_OPTION.items():
+        group, key = dotted.split(".")
+        if isinstance(migrated.get(group), DictConfig) and key not in migrated[group]:
+            migrated[group][key] = value
+    return migrated
 
 
 @dataclass(frozen=True)
@@ -25,15 +61,15 @@ class CollectorConfig:
     frames_per_batch: int
     init_random_frames: int
     updates_per_frame: float
-    # The upright curriculum (rip_torchrl/task/reset.py: UprightCurriculum); old runs' configs lack the keys.
-    upright_start_fraction: float = 0.0
-    upright_start_pendulum_angle: tuple[float, float] = (-0.3, 0.3)
-    upright_start_arm_velocity: tuple[float, float] = (0.0, 0.0)
-    upright_start_pendulum_velocity: tuple[float, float] = (0.0, 0.0)
-    # torch.compile the training envs' RK4 period (env.compile_dynamics for them alone); old configs lack it.
-    compile_dynamics: bool = False
+    # The upright curriculum (rip_torchrl/task/reset.py: UprightCurriculum).
+    upright_start_fraction: float
+    upright_start_pendulum_angle: tuple[float, float]
+    upright_start_arm_velocity: tuple[float, float]
+    upright_start_pendulum_velocity: tuple[float, float]
+    # torch.compile the training envs' RK4 period (env.compile_dynamics for them alone).
+    compile_dynamics: bool
     # The training envs draw env.randomization's offsets from the arcsine law (DomainRandomization.edge_weighted).
-    edge_weighted_randomization: bool = False
+    edge_weighted_randomization: bool
 
     def __post_init__(self) -> None:
         if self.num_envs < 1 or self.frames_per_batch % self.num_envs:
@@ -46,7 +82,7 @@ class CollectorConfig:
 class ReplayBufferConfig:
     capacity: int
     batch_size: int
-    n_steps: int = 1  # n-step returns (1: the one-step TD target of eq. 9); old runs' configs lack the key
+    n_steps: int  # n-step returns (1: the one-step TD target of eq. 9)
 
     def __post_init__(self) -> None:
         for name in ("batch_size", "n_steps"):
@@ -98,11 +134,9 @@ class TrainConfig:
     threads: int
     compile_update: bool
     # frames during which only the critics learn: after init_from=<an actor file>, fresh critics first learn
-    # the loaded actor's values, so that its first updates do not follow a random critic (older configs: 0)
-    actor_hold_frames: int = 0
-    # stop once an evaluation's success rate reaches this (older configs: never, only the window return,
-    # max_episodes and max_frames stopped a run)
-    stop_success_rate: float = math.inf
+    # the loaded actor's values, so that its first updates do not follow a random critic
+    actor_hold_frames: int
+    stop_success_rate: float  # stop once an evaluation's success rate reaches this
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ from torchrl.data import Bounded
 from rip_torchrl.config import ConfigError, compose_config
 from rip_torchrl.envs.rotary_pendulum import PRIVILEGED_DIM
 from rip_torchrl.rl.agents import make_actor, make_critic, make_loss
-from rip_torchrl.rl.settings import Settings
+from rip_torchrl.rl.settings import Settings, migrate_run_config
 
 
 def _layers(module: nn.Module) -> list[str]:
@@ -59,11 +59,11 @@ def test_critic_layer_norm_false_gives_the_seeds_critics():
 
 
 def test_a_config_saved_before_the_key_existed_builds_the_seeds_critics():
-    """`resume=` rebuilds a run from its saved config: an old run must get back the critics it trained."""
+    """`resume=` rebuilds a run from its saved config (migrated): an old run must get back the critics it trained."""
     cfg = compose_config()
     OmegaConf.set_struct(cfg, False)
     del cfg.algo["critic_layer_norm"]
-    critic = make_critic(Settings.from_config(cfg).algo)
+    critic = make_critic(Settings.from_config(migrate_run_config(cfg)).algo)
     assert "LayerNorm" not in _layers(critic)
 
 
