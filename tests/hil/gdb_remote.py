@@ -1,11 +1,15 @@
 """A minimal client of QEMU's gdbstub (GDB remote serial protocol): read and write the guest's memory and
-registers, continue. Enough to inject a fault into a running firmware and read the core registers the
-emulator models (NVIC, SCB), without a gdb binary."""
+registers, stop at an address, continue. Enough to inject a fault into a running firmware and read the core
+registers the emulator models (NVIC, SCB), without a gdb binary."""
 
 from __future__ import annotations
 
 import socket
+import subprocess
 import time
+from pathlib import Path
+
+from rip_torchrl.hil.qemu import QemuFirmware, free_tcp_port, symbol_addresses
 
 
 class GdbRemote:
@@ -75,9 +79,41 @@ class GdbRemote:
         self.socket.sendall(b"\x03")
         self._packet()
 
+    def run_to(self, address: int) -> None:
+        """Continue until the core reaches `address` (a Thumb breakpoint there, removed once hit)."""
+        if self.request(f"Z0,{address & ~1:x},2") != "OK":
+            raise RuntimeError(f"gdbstub refused a breakpoint at {address:#x}")
+        self._send("c")
+        while not self._packet().startswith(("T", "S")):
+            pass
+        self.request(f"z0,{address & ~1:x},2")
+
     def resume(self) -> None:
         """Continue the guest (no reply until it stops again)."""
         self._send("c")
 
     def close(self) -> None:
         self.socket.close()
+
+
+def boot_with_gdbstub(image: Path, board: str, log_path: Path) -> tuple[QemuFirmware, GdbRemote]:
+    """`image` booted on `board` with QEMU's gdbstub attached (the guest halted) and its log of unimplemented
+    device writes in `log_path`."""
+    gdb_port = free_tcp_port()
+    qemu_args = ["-gdb", f"tcp:127.0.0.1:{gdb_port}", "-d", "unimp", "-D", str(log_path)]
+    firmware = QemuFirmware(image, board=board, extra_args=qemu_args)
+    firmware.start()
+    return firmware, GdbRemote(gdb_port)
+
+
+def assemble(source: str, tmp_path: Path, elf: Path) -> bytes:
+    """Thumb machine code for `source` (interrupts enabled first, an endless loop after), position-independent;
+    `_sstack` is the firmware's."""
+    sstack = symbol_addresses(elf, ["_sstack"])["_sstack"]
+    (tmp_path / "trigger.s").write_text(
+        f".syntax unified\n.thumb\n.set _sstack, {sstack:#x}\ncpsie i\n{source}\n1: b 1b\n.ltorg\n"
+    )
+    source_file, obj, binary = tmp_path / "trigger.s", tmp_path / "trigger.o", tmp_path / "trigger.bin"
+    subprocess.run(["arm-none-eabi-as", "-mcpu=cortex-m4", "-mthumb", "-o", obj, source_file], check=True)
+    subprocess.run(["arm-none-eabi-objcopy", "-O", "binary", obj, binary], check=True)
+    return binary.read_bytes()

@@ -1,5 +1,5 @@
 """Hardware-in-the-loop under QEMU: the firmware on an emulated Cortex-M4 and the Python plant in lock-step
-over the serial link; the safety path (arm limit, link loss) latches FAULT with the motor off."""
+over the serial link; the safety path (arm limit, link loss, a stuck main loop) latches FAULT with the motor off."""
 
 from __future__ import annotations
 
@@ -24,10 +24,12 @@ from rip_torchrl.hil.loop import (
     trajectories,
 )
 from rip_torchrl.hil.protocol import Board, Command, Excitation, Excite, Fault, FaultReport, State
+from rip_torchrl.hil.qemu import symbol_addresses
 from rip_torchrl.plant.dynamics import Coefficients, coefficients
 from rip_torchrl.plant.params import load_plant
 from rip_torchrl.sysid.cli import compose_sysid_config, identify
 from rip_torchrl.task.reset import ResetDistribution
+from tests.hil.gdb_remote import assemble, boot_with_gdbstub
 
 STEPS = 150
 
@@ -147,6 +149,33 @@ def test_silent_host_latches_link_loss(firmware, plant_env):
     action, _, _, _ = session.exchange(1, torch.tensor([0.0, np.pi, 0.0, 0.0, 0.0]))
     assert action.state == State.FAULT and action.voltage == 0.0
     firmware.link.command(Command.RESET)
+
+
+# Free SSRAM2 far above the image's data and stack (mps2_an386.ld).
+SCRATCH_RAM = 0x2030_0000
+
+
+def test_a_stuck_main_loop_latches_the_watchdog_fault_and_reports_it(qemu_image, plant_env, tmp_path):
+    """The main loop sent to an endless loop of its own (from where it polls, interrupts on): SysTick's
+    watchdog latches WATCHDOG and sends the FAULT frame itself, as the STM32 board's interrupts do."""
+    firmware, gdb = boot_with_gdbstub(qemu_image, "qemu", tmp_path / "qemu.log")
+    poll = symbol_addresses(qemu_image, ["rip_app_poll"])["rip_app_poll"]
+    try:
+        gdb.resume()
+        session = HilSession(firmware.link, firmware.ready, plant_env)
+        firmware.link.command(Command.RESET)
+        session.exchange(0, torch.tensor([0.0, np.pi, 0.0, 0.0, 0.0]))
+        assert firmware.link.command(Command.ARM).state == State.RUN
+        gdb.interrupt()
+        gdb.run_to(poll)
+        gdb.write_memory(SCRATCH_RAM, assemble("", tmp_path, qemu_image))
+        gdb.write_core_registers({15: SCRATCH_RAM})
+        gdb.resume()
+        report = firmware.link.wait_for(FaultReport, timeout=60.0)
+    finally:
+        gdb.close()
+        firmware.stop()
+    assert report.faults == Fault.WATCHDOG
 
 
 def test_a_dead_firmware_is_reported_not_waited_for(qemu_image, plant_env):

@@ -41,7 +41,7 @@ from rip_torchrl.hil.protocol import (
 )
 from rip_torchrl.hil.qemu import QemuFirmware, free_tcp_port, qemu_command, symbol_addresses
 from rip_torchrl.resources import REFERENCE_POLICY_DIR
-from tests.hil.gdb_remote import GdbRemote
+from tests.hil.gdb_remote import assemble, boot_with_gdbstub
 
 NVIC_IPR = 0xE000E400
 IRQ_USART2, IRQ_TIM6 = 38, 54
@@ -107,16 +107,8 @@ def test_the_monitor_keeps_a_supervised_run_alive_and_disarms_on_exit(stm32):
     assert stm32.link.command(Command.PING).state == State.IDLE, "the monitor disarms when it stops"
 
 
-def boot_with_gdbstub(image, log_path):
-    gdb_port = free_tcp_port()
-    qemu_args = ["-gdb", f"tcp:127.0.0.1:{gdb_port}", "-d", "unimp", "-D", str(log_path)]
-    firmware = QemuFirmware(image, board="stm32f4", extra_args=qemu_args)
-    firmware.start()
-    return firmware, GdbRemote(gdb_port)
-
-
 def test_uart_receive_outranks_the_control_tick(stm32_image, tmp_path):
-    firmware, gdb = boot_with_gdbstub(stm32_image, tmp_path / "qemu.log")
+    firmware, gdb = boot_with_gdbstub(stm32_image, "stm32f4", tmp_path / "qemu.log")
     try:
         usart2, tick = gdb.read_memory(NVIC_IPR + IRQ_USART2, 1)[0], gdb.read_memory(NVIC_IPR + IRQ_TIM6, 1)[0]
     finally:
@@ -144,24 +136,11 @@ TRIGGERS = {
 }
 
 
-def assemble(source: str, tmp_path, elf) -> bytes:
-    """Thumb machine code for `source` (interrupts enabled first, an endless loop after), position-independent;
-    `_sstack` is the firmware's."""
-    sstack = symbol_addresses(elf, ["_sstack"])["_sstack"]
-    (tmp_path / "trigger.s").write_text(
-        f".syntax unified\n.thumb\n.set _sstack, {sstack:#x}\ncpsie i\n{source}\n1: b 1b\n.ltorg\n"
-    )
-    source_file, obj, binary = tmp_path / "trigger.s", tmp_path / "trigger.o", tmp_path / "trigger.bin"
-    subprocess.run(["arm-none-eabi-as", "-mcpu=cortex-m4", "-mthumb", "-o", obj, source_file], check=True)
-    subprocess.run(["arm-none-eabi-objcopy", "-O", "binary", obj, binary], check=True)
-    return binary.read_bytes()
-
-
 @pytest.mark.parametrize("trigger", TRIGGERS)
 def test_a_fault_in_the_run_state_turns_the_bridge_off_at_the_pins(stm32_image, tmp_path, trigger):
     code = assemble(TRIGGERS[trigger], tmp_path, stm32_image)
     log_path = tmp_path / "qemu.log"
-    firmware, gdb = boot_with_gdbstub(stm32_image, log_path)
+    firmware, gdb = boot_with_gdbstub(stm32_image, "stm32f4", log_path)
     handler = symbol_addresses(stm32_image, ["Default_Handler"])["Default_Handler"] & ~1
     try:
         gdb.resume()

@@ -1,6 +1,6 @@
 /* QEMU mps2-an386 (Cortex-M4F): the plant is on the host. Encoder counts arrive in SENSOR frames on
  * CMSDK UART0 and the action leaves in ACTION frames; the FPGAIO counter is the clock (clock.c) and SysTick
- * ticks a software watchdog. */
+ * ticks a software watchdog that raises its fault through rip_app_raise. */
 #include <stdint.h>
 
 #include "clock.h"
@@ -27,18 +27,23 @@ void SysTick_Handler(void)
 {
     uint32_t now = ++milliseconds;
     if (now - last_kick_ms > WATCHDOG_TIMEOUT_MS) {
-        /* The main loop is stuck: latch the fault here; the FAULT frame follows if the loop recovers. */
-        rip_controller_raise(&app.controller, RIP_FAULT_WATCHDOG);
+        /* The main loop is stuck: latch the fault, motor off, and send the FAULT frame from here (once),
+         * as the STM32 board's interrupts raise theirs. */
+        rip_app_raise(&app, RIP_FAULT_WATCHDOG);
     }
 }
 
 void hal_uart_write(const uint8_t *data, size_t length)
 {
+    /* Called from the main loop and from SysTick's watchdog: a whole frame with interrupts off, so the
+     * watchdog's FAULT frame never lands inside another one. */
+    uint32_t primask = rip_irq_save();
     for (size_t i = 0; i < length; ++i) {
         while (UART0_STATE & 1u) {
         }
         UART0_DATA = data[i];
     }
+    rip_irq_restore(primask);
 }
 
 void hal_motor_apply(rip_pwm pwm)
