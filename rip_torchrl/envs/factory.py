@@ -48,6 +48,15 @@ def make_base_env(cfg: DictConfig, batch_size: Sequence[int] = (), seed: int | N
         raise ConfigError(f"env: {error}") from None
 
 
+def episode_steps(cfg: DictConfig) -> int:
+    """Steps per episode of the env `cfg` describes, without building it."""
+    env_cfg = to_mapping(cfg.env)
+    try:
+        return RotaryPendulumEnv.episode_steps(env_cfg.get("episode_time", 5.0), env_cfg.get("period", 0.005))
+    except (TypeError, ValueError) as error:
+        raise ConfigError(f"env: {error}") from None
+
+
 def make_env(cfg: DictConfig, batch_size: Sequence[int] = (), seed: int | None = None) -> TransformedEnv:
     """The env with the eq. 16 observation under `observation`."""
     return TransformedEnv(make_base_env(cfg, batch_size=batch_size, seed=seed), observation_transforms())

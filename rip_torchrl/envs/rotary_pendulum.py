@@ -69,6 +69,14 @@ class RotaryPendulumEnv(EnvBase):
 
     batch_locked = True
 
+    @staticmethod
+    def episode_steps(episode_time: float, period: float) -> int:
+        """Steps before truncation, `episode_time / period`: a whole number >= 1, else ValueError."""
+        steps = round(episode_time / period)
+        if steps < 1 or not math.isclose(steps * period, episode_time, rel_tol=1e-9):
+            raise ValueError(f"episode_time = {episode_time} s is not a whole number of periods of {period} s")
+        return steps
+
     def __init__(
         self,
         plant: PlantParams,
@@ -95,9 +103,7 @@ class RotaryPendulumEnv(EnvBase):
             raise ValueError(f"dtype = {dtype}: expected torch.float32 or torch.float64")
         if action_delay < 0:
             raise ValueError(f"action_delay = {action_delay}: must be >= 0 steps")
-        max_steps = round(episode_time / period)
-        if max_steps < 1 or not math.isclose(max_steps * period, episode_time, rel_tol=1e-9):
-            raise ValueError(f"episode_time = {episode_time} s is not a whole number of periods of {period} s")
+        max_steps = self.episode_steps(episode_time, period)
         self.plant = plant
         self.simulator = Simulator(plant, period=period, substeps=substeps, motor_model=motor_model)
         self.latency_substeps = self._latency_range(latency, period, self.simulator.substep)

@@ -29,7 +29,7 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from rip_torchrl.config import CONFIG_DIR, ConfigError, build_dataclass, to_mapping
-from rip_torchrl.envs.factory import make_env
+from rip_torchrl.envs.factory import episode_steps, make_env
 from rip_torchrl.errors import RipError, quiet_on_broken_pipe
 from rip_torchrl.evaluation.files import (
     atomic_directory,
@@ -256,15 +256,16 @@ def run_export(cfg: DictConfig) -> dict[str, Any]:
     def progress(message: str) -> None:
         print(f"[rip-export {time.perf_counter() - started:6.1f} s] {message}", flush=True)
 
-    single_env = make_env(cfg)
-    source = load_actor_source(job.checkpoint, single_env)
+    # One env for the calibration rollouts, the actor's action spec and the metadata (the closed-loop
+    # validation, over another number of resets, builds its own).
+    calibration_envs = math.ceil(settings.observations / episode_steps(cfg))
+    env = make_env(cfg, batch_size=(calibration_envs,), seed=job.seed)
+    source = load_actor_source(job.checkpoint, env)
     differences = differences_from_training(cfg, source)
     progress(f"actor {display_path(source.checkpoint_path)}: layers {source.layer_sizes}")
     if differences:
         progress(f"note: the export config's {' and '.join(differences)} differ from the training run's")
 
-    calibration_envs = math.ceil(settings.observations / single_env.base_env.max_steps)
-    env = make_env(cfg, batch_size=(calibration_envs,), seed=job.seed)
     plant, period = env.base_env.plant, env.base_env.period
     observations = closed_loop_observations(env, source.policy, settings.observations, job.seed)
     with torch.no_grad():
