@@ -40,8 +40,9 @@ lint: $(STAMP)
 	$(BIN)/ruff check rip_torchrl tests benchmarks examples
 	$(BIN)/ruff format --check rip_torchrl tests benchmarks examples
 
+# One pytest-xdist worker per physical core (two here): the tests are single-threaded; a firmware build takes a lock.
 test: $(STAMP) toolchain lint
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto
 
 # The slow probes of issue 21 (bad inputs per CLI, kill-and-resume): outside make test.
 test-reliability: $(STAMP) toolchain

@@ -3,6 +3,7 @@ precision, policy directory and config overrides as make variables."""
 
 from __future__ import annotations
 
+import fcntl
 import shutil
 import subprocess
 import sys
@@ -71,7 +72,12 @@ def run_make(goals: Sequence[str], precision: str = "f32", policy_dir: Path | No
     if shutil.which("arm-none-eabi-gcc") is None:
         raise BuildError("arm-none-eabi-gcc not found: install the toolchain with `make toolchain`")
     command = make_command(goals, precision, policy_dir, config, encoder_signs)
-    result = subprocess.run(command, capture_output=True, text=True)
+    # Two processes building at once (two rip-hil, the test workers) would write the same objects and
+    # images: they take turns, and the second finds the images up to date.
+    FIRMWARE_BUILD_DIR.mkdir(parents=True, exist_ok=True)
+    with open(FIRMWARE_BUILD_DIR / ".make.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        result = subprocess.run(command, capture_output=True, text=True)
     output = result.stdout + result.stderr
     if result.returncode != 0:
         raise BuildError(f"{' '.join(command)} failed ({result.returncode}):\n{output}")

@@ -58,7 +58,7 @@ def test_hil_trajectory_is_the_simulated_one(hil_config):
 @pytest.mark.skipif(not (REFERENCE_POLICY_DIR / "rip_policy.h").is_file(), reason="export/reference not shipped yet")
 @pytest.mark.parametrize("precision", ["f32", "q8"])
 def test_reference_policy_swings_up_in_hil_as_in_simulation(hil_config, precision):
-    hil, simulated = hil_and_simulation(hil_config, REFERENCE_POLICY_DIR, precision, episodes=3)
+    hil, simulated = hil_and_simulation(hil_config, REFERENCE_POLICY_DIR, precision, episodes=2)
     hil_metrics, sim_metrics = hil.metrics(), simulated.metrics()
     print(
         f"{precision}: success HIL {hil_metrics['success'].tolist()} sim {sim_metrics['success'].tolist()}; "

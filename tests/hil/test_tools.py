@@ -190,7 +190,8 @@ def gone_within(pid: int, seconds: float) -> bool:
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
 @pytest.mark.parametrize("signal_number", [signal.SIGKILL, signal.SIGTERM])
 def test_a_host_killed_mid_run_takes_its_emulator_with_it(qemu_image, signal_number):
-    host = subprocess.Popen([sys.executable, "-m", "rip_torchrl.hil.cli", "--episodes", "50", "--elf", str(qemu_image)],
+    host = subprocess.Popen([sys.executable, "-m", "rip_torchrl.hil.cli", "--episodes", "50", "--steps", "50",
+                             "--elf", str(qemu_image)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
     try:
         assert host.stdout.readline().startswith("episode 0:"), "rip-hil did not run its first episode"

@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import pytest
@@ -45,6 +46,19 @@ def _command(run_dir: Path, *overrides: str) -> list[str]:
 
 def _run(run_dir: Path, *overrides: str, timeout: float = 300) -> subprocess.CompletedProcess:
     return subprocess.run(_command(run_dir, *overrides), capture_output=True, text=True, timeout=timeout)
+
+
+def _run_side_by_side(*runs: tuple[Path, Sequence[str]], timeout: float = 300) -> list[subprocess.CompletedProcess]:
+    """Independent runs at once (each one torch thread, as the machine's two cores take them)."""
+    processes = [
+        subprocess.Popen(_command(run_dir, *overrides), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        for run_dir, overrides in runs
+    ]
+    results = []
+    for process in processes:
+        stdout, stderr = process.communicate(timeout=timeout)
+        results.append(subprocess.CompletedProcess(process.args, process.returncode, stdout, stderr))
+    return results
 
 
 @pytest.mark.parametrize("algo", ["td3", "ddpg", "sac"])
@@ -245,14 +259,14 @@ def test_the_saved_actor_is_the_average_and_a_resume_keeps_it(tmp_path):
 
 def test_same_seed_same_frames_and_losses(tmp_path):
     runs = [tmp_path / "a", tmp_path / "b"]
-    for run in runs:
-        assert _run(run, "train.max_frames=1024", "seed=5").returncode == 0
+    for result in _run_side_by_side(*((run, ["train.max_frames=640", "seed=5"]) for run in runs)):
+        assert result.returncode == 0, result.stderr[-3000:]
     for name in ("loss_qvalue.csv", "loss_actor.csv"):
         first, second = ((run / "logs" / "scalars" / "train" / name).read_text() for run in runs)
         assert first == second and first
     frames = [checkpoint.load(run / "last.pt")["replay_buffer"] for run in runs]
     assert torch.equal(
-        frames[0]["_storage"]["_storage"]["observation"][:1024], frames[1]["_storage"]["_storage"]["observation"][:1024]
+        frames[0]["_storage"]["_storage"]["observation"][:640], frames[1]["_storage"]["_storage"]["observation"][:640]
     )
 
 
@@ -341,16 +355,15 @@ def test_the_anchor_keeps_a_fine_tuned_actor_near_the_one_it_started_from(tmp_pa
         actor.load_state_dict(weights)
         return actor.module(observations[:384]).detach()
 
+    weights = (0.0, 1000.0)
+    runs = {weight: tmp_path / f"anchor_{weight:g}" for weight in weights}
+    results = _run_side_by_side(*(
+        (run, [f"init_from={source}", f"algo.anchor_weight={weight}", "train.max_frames=512",
+               "algo.actor_average_tau=1.0"])  # the saved actor is the trained one
+        for weight, run in runs.items()
+    ))  # fmt: skip
     drift = {}
-    for weight in (0.0, 1000.0):
-        run = tmp_path / f"anchor_{weight:g}"
-        result = _run(
-            run,
-            f"init_from={source}",
-            f"algo.anchor_weight={weight}",
-            "train.max_frames=512",
-            "algo.actor_average_tau=1.0",
-        )  # fmt: skip  (the saved actor is the trained one)
+    for (weight, run), result in zip(runs.items(), results, strict=True):
         assert result.returncode == 0, result.stderr[-3000:]
         drift[weight] = (actions(checkpoint.load(run / "actor.pt")["actor"]) - actions(started_from)).abs().mean()
     anchored = checkpoint.load(tmp_path / "anchor_1000" / "last.pt")

@@ -9,14 +9,7 @@ import torch
 import torch._inductor.config
 
 from rip_torchrl.config import compose_config
-from rip_torchrl.rl.agents import (
-    critic_loss_keys,
-    critic_parameters,
-    make_actor,
-    make_critic,
-    make_critic_loss,
-    make_loss,
-)
+from rip_torchrl.rl import agents
 from rip_torchrl.rl.learner import Learner, make_learner
 from rip_torchrl.rl.settings import Settings
 from rip_torchrl.train import make_training_env, transition_keys
@@ -74,8 +67,8 @@ def test_compiled_update_matches_eager(algo):
                                        msg=f"{algo} step {step}: {key}")  # fmt: skip
     moved = _max_actor_difference(eager.loss, compiled.loss)
     assert moved < 1e-5, f"{algo}: actor parameters differ by {moved} after 6 steps"
-    critics = max((p - q).abs().max().item() for p, q in zip(critic_parameters(settings.algo, eager.loss),
-                  critic_parameters(settings.algo, compiled.loss), strict=True))  # fmt: skip
+    critics = max((p - q).abs().max().item() for p, q in zip(agents.critic_parameters(settings.algo, eager.loss),
+                  agents.critic_parameters(settings.algo, compiled.loss), strict=True))  # fmt: skip
     assert critics < 1e-5, f"{algo}: critic parameters differ by {critics} after 6 steps"
     # The compiled step runs Adam inside the graph; its state (step counts, moments) is what a checkpoint saves.
     pairs = ((eager.actor_optimizer, compiled.actor_optimizer), (eager.critic_optimizer, compiled.critic_optimizer))
@@ -114,15 +107,15 @@ def test_a_second_compiled_update_in_the_process_steps_its_own_networks():
 def test_the_critic_only_loss_is_the_full_losss_critic_terms(algo):
     """Between delayed actor updates only the critics' terms are computed; they must be the full loss's."""
     settings, action_spec, batches = _setup(f"algo={algo}")
-    actor, critic = make_actor(settings.algo, action_spec), make_critic(settings.algo)
-    loss, _ = make_loss(settings.algo, actor, critic, action_spec)
-    critic_loss = make_critic_loss(settings.algo, loss)
+    actor, critic = agents.make_actor(settings.algo, action_spec), agents.make_critic(settings.algo)
+    loss, _ = agents.make_loss(settings.algo, actor, critic, action_spec)
+    critic_loss = agents.make_critic_loss(settings.algo, loss)
     for step, batch in enumerate(batches[:3]):
         torch.manual_seed(step)
         full = loss(copy.deepcopy(batch))
         torch.manual_seed(step)
         alone = critic_loss(copy.deepcopy(batch))
-        assert set(alone) == set(critic_loss_keys(settings.algo))
+        assert set(alone) == set(agents.critic_loss_keys(settings.algo))
         for key, value in alone.items():
             torch.testing.assert_close(value, full[key], rtol=0, atol=0, msg=f"{algo} step {step}: {key}")
 
