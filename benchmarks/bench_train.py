@@ -8,6 +8,8 @@ throughput: env-steps/s of `rip-train` against Stable-Baselines3 TD3 on the gymn
             random warm-up frames; median (min-max) over --repeats runs.
 update:     rip-train's gradient step (`Learner.update`, compiled) against the minimal plain-torch TD3
             update of `plain_td3.py` (the floor for these networks), alternated in one process.
+stacked:    the update of --agents TD3 agents stacked into one vmapped graph (`stacked_td3.py`, checked
+            against as many separate learners first) against one agent's `Learner.update`, alternated.
 
 Each run is a subprocess, one at a time, so the timings do not share the two cores.
 """
@@ -170,6 +172,38 @@ def throughput(args: argparse.Namespace, scratch: Path) -> list[str]:
     return rows
 
 
+def _alternated_ms(first, second, blocks: int, updates_per_block: int) -> tuple[list[float], list[float]]:
+    """ms per update of two blocks of updates, alternated `blocks` times after two warm-up rounds (which
+    compile both branches of each and settle the caches)."""
+
+    def timed(block) -> float:
+        start = time.perf_counter()
+        block()
+        return (time.perf_counter() - start) / updates_per_block * 1e3
+
+    for block in (first, second, first, second):
+        block()
+    times: tuple[list[float], list[float]] = ([], [])
+    for _ in range(blocks):
+        times[0].append(timed(first))
+        times[1].append(timed(second))
+    return times
+
+
+def _update_samples(settings, env, count: int, agents: int = 0) -> list:
+    """`count` mini-batches of transitions from a rollout of the training env (stacks of `agents` if > 0)."""
+    from rip_torchrl.train import transition_keys
+
+    with torch.no_grad():
+        transitions = env.rollout(64, break_when_any_done=False).reshape(-1).select(*transition_keys(settings.algo))
+    size = settings.replay_buffer.batch_size
+
+    def draw():
+        return transitions[torch.randint(transitions.numel(), (size,))]
+
+    return [torch.stack([draw() for _ in range(agents)]).contiguous() if agents else draw() for _ in range(count)]
+
+
 def update_floor(args: argparse.Namespace) -> list[str]:
     """ms per update of rip-train's `Learner.update` and of `PlainTD3.update`, alternated in blocks of
     `--update-block` updates over `--update-blocks` pairs in this process (the ratio is taken per pair)."""
@@ -177,16 +211,14 @@ def update_floor(args: argparse.Namespace) -> list[str]:
 
     from rip_torchrl.rl.learner import make_learner
     from rip_torchrl.rl.settings import Settings
-    from rip_torchrl.train import make_training_env, transition_keys
+    from rip_torchrl.train import make_training_env
 
     cfg = compose_config()
     settings = Settings.from_config(cfg)
     torch.manual_seed(0)
     env = make_training_env(cfg, num_envs=NUM_ENVS, seed=0)
-    with torch.no_grad():
-        transitions = env.rollout(64, break_when_any_done=False).reshape(-1).select(*transition_keys(settings.algo))
     batch_size = settings.replay_buffer.batch_size
-    samples = [transitions[torch.randint(transitions.numel(), (batch_size,))] for _ in range(args.update_block)]
+    samples = _update_samples(settings, env, args.update_block)
     learner = make_learner(settings, env.action_spec_unbatched)
     plain = PlainTD3(learner)
     difference = forward_matches(plain, learner, samples[0])
@@ -206,17 +238,7 @@ def update_floor(args: argparse.Namespace) -> list[str]:
             counter["plain"] += 1
             plain.update(batch, counter["plain"] % delay == 0)
 
-    def timed(block) -> float:
-        start = time.perf_counter()
-        block()
-        return (time.perf_counter() - start) / len(samples) * 1e3
-
-    for block in (run_learner, run_plain, run_learner, run_plain):  # compile both branches, settle the caches
-        block()
-    ours, floor = [], []
-    for _ in range(args.update_blocks):
-        ours.append(timed(run_learner))
-        floor.append(timed(run_plain))
+    ours, floor = _alternated_ms(run_learner, run_plain, args.update_blocks, len(samples))
     ratios = [a / b for a, b in zip(ours, floor, strict=True)]
     what = (
         f"one TD3 gradient step (batch {batch_size}, policy delay {delay}, LayerNorm privileged critics, "
@@ -235,9 +257,71 @@ def update_floor(args: argparse.Namespace) -> list[str]:
     return rows
 
 
+def stacked_update(args: argparse.Namespace) -> list[str]:
+    """ms per update of `--agents` stacked agents (`StackedTD3`) and of one `Learner.update`, alternated in
+    blocks of `--update-block` updates over `--update-blocks` pairs in this process."""
+    from stacked_td3 import StackedTD3, matches_learners
+
+    from rip_torchrl.rl.learner import make_learner
+    from rip_torchrl.rl.settings import Settings
+    from rip_torchrl.train import make_training_env
+
+    # The same maths as separate learners, where no noise is drawn (a vmap draws per agent).
+    exact = compose_config(["algo.policy_noise=0.0", "algo.smoothness_spatial_weight=0.0"])
+    exact_settings = Settings.from_config(exact)
+    env = make_training_env(exact, num_envs=NUM_ENVS, seed=0)
+    checked = []
+    for agent in range(3):
+        torch.manual_seed(agent)
+        checked.append(make_learner(exact_settings, env.action_spec_unbatched))
+    difference = matches_learners(StackedTD3(checked), checked, _update_samples(exact_settings, env, 6, agents=3))
+    if difference > 1e-5:
+        raise RuntimeError(f"the stacked update differs from separate learners by {difference}")
+
+    cfg = compose_config()
+    settings = Settings.from_config(cfg)
+    env = make_training_env(cfg, num_envs=NUM_ENVS, seed=0)
+    learners = []
+    for agent in range(args.agents):
+        torch.manual_seed(agent)
+        learners.append(make_learner(settings, env.action_spec_unbatched))
+    stacked, single = StackedTD3(learners[:]), learners[0]
+    stacks = _update_samples(settings, env, args.update_block, agents=args.agents)
+    samples = [stack[0] for stack in stacks]
+    counter = {"stacked": 0, "single": 0}
+
+    def run_stacked() -> None:
+        for stack in stacks:
+            counter["stacked"] += 1
+            stacked.update(stack, counter["stacked"])
+
+    def run_single() -> None:
+        for sample in samples:
+            counter["single"] += 1
+            single.update(sample, counter["single"], frames=10**9)
+
+    ours, one = _alternated_ms(run_stacked, run_single, args.update_blocks, len(samples))
+    ratios = [a / b for a, b in zip(ours, one, strict=True)]
+    batch = settings.replay_buffer.batch_size
+    what = f"{args.update_blocks} alternated blocks of {len(samples)} updates (batch {batch})"
+    rows = [
+        _row(f"{args.agents} TD3 agents stacked into one compiled vmapped update (`benchmarks/stacked_td3.py`, "
+             f"equal to {len(checked)} separate learners within {difference:.1e}): {what}",
+             f"{statistics.median(ours):.3f} ms ({min(ours):.3f}-{max(ours):.3f}) per update of all {args.agents}"),
+        _row(f"one agent's compiled `Learner.update`: {what}",
+             f"{statistics.median(one):.3f} ms ({min(one):.3f}-{max(one):.3f})"),
+        _row(f"{args.agents} stacked agents' update / one agent's",
+             f"{statistics.median(ratios):.2f}x ({min(ratios):.2f}-{max(ratios):.2f}) over {len(ratios)} pairs: "
+             f"{statistics.median(ratios) / args.agents:.2f}x per agent"),
+    ]  # fmt: skip
+    for row in rows:
+        print(row, flush=True)
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("mode", choices=["learn", "throughput", "update", "all", "sb3-once"])
+    parser.add_argument("mode", choices=["learn", "throughput", "update", "stacked", "all", "sb3-once"])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--other-algos", nargs="*", default=["ddpg", "sac"])
     parser.add_argument("--max-frames", type=int, default=100_000)
@@ -246,6 +330,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--update-blocks", type=int, default=20)
     parser.add_argument("--update-block", type=int, default=64)
+    parser.add_argument("--agents", type=int, default=8, help="stacked: agents in one update")
     parser.add_argument("--update", type=Path, help="BENCHMARKS.md to rewrite")
     args = parser.parse_args()
     # Every timed run is a one-thread subprocess; the rows' machine column reads this process's count.
@@ -258,6 +343,12 @@ def main() -> None:
         if args.update:
             replace_block(args.update, "bench-train-update", rows)
         if args.mode == "update":
+            return
+    if args.mode in ("stacked", "all"):
+        rows = stacked_update(args)
+        if args.update:
+            replace_block(args.update, "bench-train-stacked", rows)
+        if args.mode == "stacked":
             return
     with tempfile.TemporaryDirectory(prefix="bench_train_") as scratch:
         if args.mode in ("learn", "all"):

@@ -206,6 +206,29 @@ def _eager_update(loss_terms: LossTerms, actor_optimizer, critic_optimizer, grad
     return eager_update
 
 
+def functional_objective(loss, loss_terms: LossTerms) -> Callable[..., tuple[Tensor, dict[str, Tensor]]]:
+    """`objective(weights, fixed, sample, update_actor)`: the summed terms of `loss_terms` (and the terms) with
+    `weights` (the loss's parameters) and `fixed` (the rest of its state: target networks, constants)
+    swapped into `loss`. A function of its tensors alone, for `torch.func.grad`, and for `torch.func.vmap`
+    over agents whose states are stacked (benchmarks/stacked_td3.py)."""
+    actor_module = loss.actor_network.module  # the actor's network, which the smoothness penalty evaluates
+
+    def objective(weights: TensorDictBase, fixed: TensorDictBase, sample: TensorDictBase, update_actor: bool):
+        # The loss swaps its `actor_network_params` (the weights differentiated) into its actor for its own
+        # terms; the penalty, outside the loss, evaluates the actor's network on the same tensors.
+        actor_tensors = {".".join(key[1:]): value for key, value in weights["actor_network_params"].items(True, True)}
+
+        def act(observation: Tensor) -> Tensor:
+            return torch.func.functional_call(actor_module, actor_tensors, (observation,))
+
+        # update_batch_size: under vmap the stacked states are seen one agent at a time (batch size [])
+        with fixed.clone(False).update(weights, update_batch_size=True).to_module(loss):
+            logged = loss_terms(sample, update_actor, act)
+        return sum(logged.values()), logged
+
+    return objective
+
+
 def _compiled_update(loss, loss_terms: LossTerms, actor_optimizer, critic_optimizer, grad_clip: float):
     """The same step as one graph: `torch.func.grad` of the loss on its parameters, clipping, both Adams."""
     critic_params, actor_params = _parameters(critic_optimizer), _parameters(actor_optimizer)
@@ -217,22 +240,9 @@ def _compiled_update(loss, loss_terms: LossTerms, actor_optimizer, critic_optimi
     weights = state.select(*(tuple(name.split(".")) for name in names)).detach()
     fixed = state.exclude(*(tuple(name.split(".")) for name in names))
     step_critics, step_actor = _adam_with_gradients(critic_optimizer), _adam_with_gradients(actor_optimizer)
-
-    actor_module = loss.actor_network.module  # the actor's network, which the smoothness penalty evaluates
-
-    def objective(weights: TensorDictBase, sample: TensorDictBase, update_actor: bool):
-        # The loss swaps its `actor_network_params` (the weights differentiated) into its actor for its own
-        # terms; the penalty, outside the loss, evaluates the actor's network on the same tensors.
-        actor_tensors = {".".join(key[1:]): value for key, value in weights["actor_network_params"].items(True, True)}
-
-        def act(observation: Tensor) -> Tensor:
-            return torch.func.functional_call(actor_module, actor_tensors, (observation,))
-
-        with fixed.clone(False).update(weights).to_module(loss):
-            logged = loss_terms(sample, update_actor, act)
-        return sum(logged.values()), logged
-
-    gradient = torch.func.grad(objective, has_aux=True)
+    objective = functional_objective(loss, loss_terms)
+    gradient = torch.func.grad(lambda weights, sample, update_actor: objective(weights, fixed, sample, update_actor),
+                               has_aux=True)  # fmt: skip
 
     def update(sample: TensorDictBase, update_actor: bool) -> dict[str, Tensor]:
         gradients, logged = gradient(weights, sample, update_actor)
