@@ -1,23 +1,29 @@
 """`make bench-train`: sample efficiency and wall-clock of `rip-train`, and its throughput against SB3.
 
-learn:      `rip-train` per algorithm and seed (default: td3 on seeds 0 1 2, then ddpg and sac on seed 0),
-            evaluated on 100 seeded resets every `--eval-every` frames; reports the frames and minutes
-            to the first 100 % success (issue 3's goal: <= 100,000 frames and <= 10 min, 3 of 3 seeds).
+learn:      `rip-train` per algorithm and seed (default: td3 on seeds 0 1 2 in one process, their minutes
+            that process's, then ddpg and sac on seed 0), evaluated on 100 seeded resets every
+            `--eval-every` frames; reports the frames and minutes to the first 100 % success (issue 3's
+            goal: <= 100,000 frames and <= 10 min, 3 of 3 seeds).
 throughput: env-steps/s of `rip-train` against Stable-Baselines3 TD3 on the gymnasium adapter, with the
             same networks (64-64 ReLU), batch 128 and one gradient step per env step, after the
             random warm-up frames; median (min-max) over --repeats runs.
 update:     rip-train's gradient step (`Learner.update`, compiled) against the minimal plain-torch TD3
             update of `plain_td3.py` (the floor for these networks), alternated in one process.
-stacked:    the update of --agents TD3 agents stacked into one vmapped graph (`stacked_td3.py`, checked
-            against as many separate learners first) against one agent's `Learner.update`, alternated.
+stacked:    the update of --agents TD3 agents stacked into one vmapped graph (`rip_torchrl/rl/stacked.py`,
+            checked against as many separate learners first) against one agent's `Learner.update`, alternated.
+seeds:      `rip-train train.vectorized_seeds=--agents` (seeds 0.. in one process) beside the same seeds run
+            one by one (`rip-train seed=N`), each process one thread on its own core: the wall time until
+            every stacked seed had its first 100 % evaluation against a single seed's, and the per-seed
+            frames to it in both.
 
-Each run is a subprocess, one at a time, so the timings do not share the two cores.
+Each run is a subprocess, one at a time (two for `seeds`, one per core), so the timings do not share a core.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import statistics
 import subprocess
 import sys
@@ -62,11 +68,17 @@ def learn(args: argparse.Namespace, scratch: Path) -> list[str]:
     rows = []
     for algo, seeds in (("td3", args.seeds), *((name, args.seeds[:1]) for name in args.other_algos)):
         reached = []
+        common = [f"algo={algo}", f"train.max_frames={args.max_frames}", "train.eval_episodes=100",
+                  f"train.eval_every_frames={args.eval_every}"]  # fmt: skip
+        # TD3's seeds 0, 1, ... in one process (train.vectorized_seeds), each in its own seed_<n>/
+        together = algo == "td3" and len(seeds) > 1 and seeds == list(range(seeds[0], seeds[0] + len(seeds)))
+        if together:
+            train_run(scratch / algo, [f"seed={seeds[0]}", f"train.vectorized_seeds={len(seeds)}", *common])
         for seed in seeds:
-            run_dir = scratch / f"{algo}-{seed}"
-            overrides = [f"algo={algo}", f"seed={seed}", f"train.max_frames={args.max_frames}",
-                         "train.eval_episodes=100", f"train.eval_every_frames={args.eval_every}"]  # fmt: skip
-            stop = train_run(run_dir, overrides)
+            run_dir = scratch / algo / f"seed_{seed}" if together else scratch / f"{algo}-{seed}"
+            if not together:
+                train_run(run_dir, [f"seed={seed}", *common])
+            stop = json.loads((run_dir / "summary.json").read_text())["stop_reason"]
             success = _scalars(run_dir, "eval/success_rate")
             elapsed = dict(_scalars(run_dir, "eval/elapsed_s"))
             first = next((frames for frames, rate in success if rate >= 1.0), None)
@@ -94,6 +106,64 @@ def learn(args: argparse.Namespace, scratch: Path) -> list[str]:
             row = _row(f"{algo}, seeds {' '.join(map(str, seeds))}", f"{summary}, N={len(seeds)}")
             print(row, flush=True)
             rows.append(row)
+    return rows
+
+
+def _first_full_success(run_dir: Path) -> tuple[int, float] | None:
+    """(frames, minutes) at a run's first evaluation with 100 % success, None if it had none."""
+    elapsed = dict(_scalars(run_dir, "eval/elapsed_s"))
+    first = next((frames for frames, rate in _scalars(run_dir, "eval/success_rate") if rate >= 1.0), None)
+    return None if first is None else (first, elapsed[first] / 60)
+
+
+def _spread(values: list[float], fmt: str) -> str:
+    return f"{statistics.median(values):{fmt}} ({min(values):{fmt}}-{max(values):{fmt}})"
+
+
+def vectorized_seeds(args: argparse.Namespace, scratch: Path) -> list[str]:
+    """`rip-train train.vectorized_seeds=K` (seeds 0..K-1) on one core while the same seeds run one by one as
+    separate `rip-train seed=N` on the other, each with one thread."""
+    seeds = list(range(args.agents))
+    common = [f"train.max_frames={args.max_frames}", "train.eval_episodes=100",
+              f"train.eval_every_frames={args.eval_every}", "train.stop_success_rate=1.0", *args.overrides]  # fmt: skip
+    stacked_dir = scratch / "stacked"
+    command = [sys.executable, "-m", "rip_torchrl.train", f"hydra.run.dir={stacked_dir}", "seed=0",
+               f"train.vectorized_seeds={len(seeds)}", *common]  # fmt: skip
+    stacked = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    for seed in seeds:
+        train_run(scratch / f"alone-{seed}", [f"seed={seed}", *common])
+    if stacked.wait():
+        raise RuntimeError(f"{' '.join(command)} failed:\n{stacked.stderr.read()[-3000:]}")
+    together = {seed: _first_full_success(stacked_dir / f"seed_{seed}") for seed in seeds}
+    alone = {seed: _first_full_success(scratch / f"alone-{seed}") for seed in seeds}
+    settings = " ".join(args.overrides) or "the defaults"
+    what = f"seeds {seeds[0]}-{seeds[-1]}, {settings}, up to {args.max_frames:,} frames"
+
+    def described(results: dict[int, tuple[int, float] | None]) -> str:
+        return ", ".join(f"{seed}: {'none' if r is None else f'{r[0] // 1000}k'}" for seed, r in results.items())
+
+    rows = [_row(f"frames to the first 100 % evaluation per seed, {what}",
+                 f"in one process: {described(together)}; alone: {described(alone)}")]  # fmt: skip
+    reached_together = [r for r in together.values() if r is not None]
+    reached_alone = [r for r in alone.values() if r is not None]
+    if reached_together and reached_alone:
+        frames_together, frames_alone = ([r[0] for r in rs] for rs in (reached_together, reached_alone))
+        rows.append(_row(f"frames to the first 100 %, {what}",
+                         f"in one process {_spread(frames_together, ',.0f')} ({len(frames_together)} of "
+                         f"{len(seeds)}); alone {_spread(frames_alone, ',.0f')} "
+                         f"({len(frames_alone)} of {len(seeds)})"))  # fmt: skip
+        single = statistics.median(r[1] for r in reached_alone)
+        if len(reached_together) == len(seeds):
+            every = max(r[1] for r in reached_together)
+            rows.append(_row(f"wall time until all {len(seeds)} seeds in one process had their first 100 % / a "
+                             f"single seed's run to it (median of the separate runs), {what} (issue 22's goal <= 2.5x)",
+                             f"{every:.1f} min / {single:.1f} min = **{every / single:.2f}x**"))  # fmt: skip
+        per_frame = [together[s][1] / together[s][0] / (alone[s][1] / alone[s][0]) for s in seeds
+                     if together[s] and alone[s]]  # fmt: skip
+        rows.append(_row(f"wall time per frame, one process of {len(seeds)} seeds / one seed alone, {what}",
+                         f"{_spread(per_frame, '.2f')}x over the seeds that reached 100 % in both"))  # fmt: skip
+    for row in rows:
+        print(row, flush=True)
     return rows
 
 
@@ -260,21 +330,21 @@ def update_floor(args: argparse.Namespace) -> list[str]:
 def stacked_update(args: argparse.Namespace) -> list[str]:
     """ms per update of `--agents` stacked agents (`StackedTD3`) and of one `Learner.update`, alternated in
     blocks of `--update-block` updates over `--update-blocks` pairs in this process."""
-    from stacked_td3 import StackedTD3, matches_learners
-
     from rip_torchrl.rl.learner import make_learner
     from rip_torchrl.rl.settings import Settings
+    from rip_torchrl.rl.stacked import StackedTD3, matches_learners
     from rip_torchrl.train import make_training_env
 
     # The same maths as separate learners, where no noise is drawn (a vmap draws per agent).
     exact = compose_config(["algo.policy_noise=0.0", "algo.smoothness_spatial_weight=0.0"])
     exact_settings = Settings.from_config(exact)
     env = make_training_env(exact, num_envs=NUM_ENVS, seed=0)
-    checked = []
-    for agent in range(3):
-        torch.manual_seed(agent)
-        checked.append(make_learner(exact_settings, env.action_spec_unbatched))
-    difference = matches_learners(StackedTD3(checked), checked, _update_samples(exact_settings, env, 6, agents=3))
+    checked, copies = [], []
+    for agent in range(6):
+        torch.manual_seed(agent % 3)
+        (checked if agent < 3 else copies).append(make_learner(exact_settings, env.action_spec_unbatched))
+    samples = _update_samples(exact_settings, env, 6, agents=3)
+    difference = matches_learners(StackedTD3(checked), checked, samples, copies)
     if difference > 1e-5:
         raise RuntimeError(f"the stacked update differs from separate learners by {difference}")
 
@@ -305,7 +375,7 @@ def stacked_update(args: argparse.Namespace) -> list[str]:
     batch = settings.replay_buffer.batch_size
     what = f"{args.update_blocks} alternated blocks of {len(samples)} updates (batch {batch})"
     rows = [
-        _row(f"{args.agents} TD3 agents stacked into one compiled vmapped update (`benchmarks/stacked_td3.py`, "
+        _row(f"{args.agents} TD3 agents stacked into one compiled vmapped update (`rl/stacked.py`, "
              f"equal to {len(checked)} separate learners within {difference:.1e}): {what}",
              f"{statistics.median(ours):.3f} ms ({min(ours):.3f}-{max(ours):.3f}) per update of all {args.agents}"),
         _row(f"one agent's compiled `Learner.update`: {what}",
@@ -321,7 +391,7 @@ def stacked_update(args: argparse.Namespace) -> list[str]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("mode", choices=["learn", "throughput", "update", "stacked", "all", "sb3-once"])
+    parser.add_argument("mode", choices=["learn", "throughput", "update", "stacked", "seeds", "all", "sb3-once"])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--other-algos", nargs="*", default=["ddpg", "sac"])
     parser.add_argument("--max-frames", type=int, default=100_000)
@@ -330,7 +400,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--update-blocks", type=int, default=20)
     parser.add_argument("--update-block", type=int, default=64)
-    parser.add_argument("--agents", type=int, default=8, help="stacked: agents in one update")
+    parser.add_argument("--agents", type=int, default=8, help="stacked, seeds: agents in one update")
+    parser.add_argument("--overrides", nargs="*", default=[], help="seeds: rip-train overrides for every run")
     parser.add_argument("--update", type=Path, help="BENCHMARKS.md to rewrite")
     args = parser.parse_args()
     # Every timed run is a one-thread subprocess; the rows' machine column reads this process's count.
@@ -355,6 +426,10 @@ def main() -> None:
             rows = learn(args, Path(scratch))
             if args.update:
                 replace_block(args.update, "bench-train-learn", rows)
+        if args.mode == "seeds":
+            rows = vectorized_seeds(args, Path(scratch))
+            if args.update:
+                replace_block(args.update, "bench-train-seeds", rows)
         if args.mode in ("throughput", "all"):
             rows = throughput(args, Path(scratch))
             if args.update:

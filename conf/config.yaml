@@ -30,6 +30,7 @@ train:                     # Table II: max 1000 episodes, window 10, stop at a w
   threads: 1               # torch intra-op threads
   compile_update: true     # torch.compile the gradient step (faster, BENCHMARKS.md; a compile at start)
   actor_hold_frames: 0     # only the critics learn this long (init_from=<an actor file>: its critics start fresh)
+  vectorized_seeds: 1      # K > 1: seeds seed..seed+K-1 in this process, one stacked update, <run dir>/seed_<n>/ each
 
 hydra:
   help:

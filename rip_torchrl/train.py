@@ -14,6 +14,7 @@ seed's stopping rule reads.
 from __future__ import annotations
 
 import importlib.metadata
+import json
 import logging
 import math
 import platform
@@ -41,7 +42,7 @@ from tqdm import tqdm
 from rip_torchrl.config import CONFIG_DIR, ConfigError, build_dataclass
 from rip_torchrl.envs.factory import make_base_env, make_env
 from rip_torchrl.errors import RipError, quiet_on_broken_pipe
-from rip_torchrl.evaluation.files import run_hydra_cli, write_json
+from rip_torchrl.evaluation.files import run_hydra_cli, write_json, write_text
 from rip_torchrl.evaluation.policies import ActorPolicy
 from rip_torchrl.evaluation.rollout import run_episodes
 from rip_torchrl.processes import end_with_launcher
@@ -57,6 +58,7 @@ from rip_torchrl.rl.run_directory import (
     truncate_csv_logs,
 )
 from rip_torchrl.rl.settings import CollectorConfig, Settings
+from rip_torchrl.rl.stacked import StackedTD3
 from rip_torchrl.rl.tracking import LOG_DIR_NAME, RunLogger, make_logger
 from rip_torchrl.task.reset import UprightCurriculum
 
@@ -170,11 +172,15 @@ def run_directory(cfg: DictConfig) -> tuple[Path, DictConfig]:
         raise RunDirectoryError(
             f"resume = {cfg.resume}: not a run directory ({run_dir / '.hydra' / 'config.yaml'} is missing)"
         )
-    if not (run_dir / LAST_CHECKPOINT).is_file():
+    resumed = saved[0]
+    checkpoints = [run_dir / LAST_CHECKPOINT]
+    if resumed.train.vectorized_seeds > 1:
+        seeds = range(resumed.seed, resumed.seed + resumed.train.vectorized_seeds)
+        checkpoints = [run_dir / SEED_DIR.format(seed) / LAST_CHECKPOINT for seed in seeds]
+    if not all(path.is_file() for path in checkpoints):
         raise RunDirectoryError(
             f"resume = {cfg.resume}: no {LAST_CHECKPOINT} there (the run never checkpointed); start a new run instead"
         )
-    resumed = saved[0]
     overrides = [o for o in HydraConfig.get().overrides.task if not o.startswith(("resume=", "hydra."))]
     choices = OmegaConf.load(run_dir / ".hydra" / "hydra.yaml").hydra.runtime.choices
     check_resume_overrides(run_dir, overrides, resumed, choices)
@@ -197,6 +203,12 @@ def check_config(cfg: DictConfig) -> None:
     make_base_env(cfg)
     if cfg.get("init_from") and not cfg.get("resume"):
         fine_tune.initial_agent_file(cfg.init_from)  # read once, in _train
+    if cfg.train.vectorized_seeds > 1:
+        for key, value in (("algo.name", cfg.algo.name), ("init_from", cfg.get("init_from")),
+                           ("train.actor_hold_frames", cfg.train.actor_hold_frames)):  # fmt: skip
+            if value and value != "td3":
+                raise ConfigError(f"{key} = {value}: train.vectorized_seeds = {cfg.train.vectorized_seeds} "
+                                  "stacks fresh TD3 agents (algo=td3, no init_from, no actor_hold_frames)")  # fmt: skip
     if cfg.algo.get("anchor_weight") and not cfg.get("init_from"):
         raise ConfigError(f"algo.anchor_weight = {cfg.algo.anchor_weight}: pulls the actor toward the one it "
                           "started from, so it needs init_from=<run dir | .pt>")  # fmt: skip
@@ -229,78 +241,231 @@ def _train(cfg: DictConfig, run_dir: Path) -> dict:
     # The networks are small: one intra-op thread is fastest, and more threads
     # spin against each other on a loaded 2-core machine (40x slower updates).
     torch.set_num_threads(settings.train.threads)
-    torch.manual_seed(cfg.seed)
-    env = make_training_env(cfg, settings.collector.num_envs, seed=cfg.seed)
+    if settings.train.vectorized_seeds > 1:
+        return _train_vectorized_seeds(cfg, run_dir, settings)
     initial = fine_tune.load_initial_agent(cfg.init_from) if cfg.get("init_from") and not cfg.resume else None
-    learner = make_learner(settings, env.action_spec_unbatched, initial)
-    buffer = make_replay_buffer(settings)
-    if initial is not None and cfg.get("init_from_replay_buffer"):
-        fine_tune.load_replay_buffer(buffer, initial)
-    progress = resume_from_last_checkpoint(run_dir, learner, buffer, env) if cfg.resume else Progress()
-    source = f"resuming at frame {progress.frames:,}" if cfg.resume else f"from {initial.path}" if initial else "fresh"
-    log.info(f"run dir {run_dir}: {cfg.algo.name} on plant {cfg.plant.name}, seed {cfg.seed}, {source}, "
-             f"up to {settings.train.max_frames:,} frames")  # fmt: skip
-    collector = Collector(
-        env,
-        make_exploration_policy(settings.algo, learner.actor, env.action_spec_unbatched),
-        frames_per_batch=settings.collector.frames_per_batch,
-        total_frames=-1,
-        # A run from a trained agent explores with it (and its noise) from the first frame.
-        init_random_frames=0 if initial else max(0, settings.collector.init_random_frames - progress.frames),
-    )
-    logger = make_logger(settings.logger, run_dir, OmegaConf.to_container(cfg, resolve=True))
-    eval_env = make_env(cfg, batch_size=(settings.train.eval_episodes,))
-    to_transitions = NStepTransitions(settings.replay_buffer.n_steps, settings.algo.gamma)
-    stored_keys = transition_keys(settings.algo) + to_transitions.added_keys
-    schedule = Schedule(progress.frames, settings)
-    meter = TrainingMeter(settings, progress)
-    losses: dict[str, Tensor] = {}
-    reason = ""
+    run = SeedRun(cfg, run_dir, settings, make_env(cfg, batch_size=(settings.train.eval_episodes,)), initial)
+    progress, learner = run.progress, run.learner
     with sigint_flag() as interrupted:
-        for batch in collector:
-            # 1. Store the batch; count its frames and the finished episodes' returns.
-            transitions = to_transitions(batch)
-            if transitions is not None:
-                buffer.extend(transitions.select(*stored_keys))
-            meter.add_batch(batch)
+        while True:
+            # 1. Collect a batch and store it; count its frames and the finished episodes' returns.
+            batch = run.collect()
             # 2. Learn: updates_per_frame gradient steps per collected frame, after the random frames.
-            updates = round(batch.numel() * settings.collector.updates_per_frame)
-            if progress.frames >= settings.collector.init_random_frames and updates > 0:
-                # One draw for all of this batch's mini-batches: the buffer does not change between them, so
-                # this is the distribution of `updates` separate draws without their per-call overhead.
-                batch_size = settings.replay_buffer.batch_size
-                for sample in buffer.sample(updates * batch_size).reshape(updates, batch_size).unbind(0):
-                    progress.updates += 1
-                    losses.update(learner.update(sample, progress.updates, progress.frames))
+            samples = run.samples(batch)
+            for sample in () if samples is None else samples.unbind(0):
+                progress.updates += 1
+                run.losses.update(learner.update(sample, progress.updates, progress.frames))
             # 3. Evaluate the averaged actor, log, decide whether to stop, checkpoint.
-            meter.tick()
-            if schedule.due("eval", progress.frames):
-                eval_return, success_rate = evaluate(eval_env, learner.averaged_actor.module, seed=cfg.seed + 10_000)
-                progress.record_success(success_rate)
-                meter.log_evaluation(logger, eval_return)
-                log.info(
-                    f"frames {progress.frames:,}: evaluation success {progress.last_eval_success:.2f}, "
-                    f"return {eval_return:.1f} (best so far {max(eval_return, progress.best_eval_return):.1f})"
-                )
-                if eval_return > progress.best_eval_return:
-                    progress.best_eval_return = eval_return
-                    checkpoint.atomic_save(learner.actor_state(progress.frames), run_dir / BEST_CHECKPOINT)
-            if schedule.due("log", progress.frames):
-                meter.log_training(logger, losses)
-            meter.show(batch.numel())
-            reason = stop_reason(settings, progress, interrupted.raised, run_dir)
-            if reason or schedule.due("checkpoint", progress.frames):
-                save_last_checkpoint(run_dir, cfg, learner, buffer, progress)
+            reason = run.after_learning(batch, interrupted.raised)
             if reason:
-                break
-    collector.shutdown()
-    meter.close()
-    logger.close()
-    checkpoint.atomic_save(learner.actor_state(progress.frames), run_dir / FINAL_ACTOR)
-    checkpoint.atomic_save(learner.agent_state(progress.frames), run_dir / FINAL_AGENT)
-    summary = run_summary(reason, progress)
+                return run.finish(reason)
+
+
+class SeedRun:
+    """One seed's run in its run directory: the training env and its collector, the learner, the replay
+    buffer, the counters, the schedule, the logger. A single-seed run is one; `train.vectorized_seeds` runs
+    several side by side, their learners stepped as one stack."""
+
+    def __init__(self, cfg: DictConfig, run_dir: Path, settings: Settings, eval_env: TransformedEnv,
+                 initial: fine_tune.InitialAgent | None = None, label: str = "") -> None:  # fmt: skip
+        self.cfg, self.run_dir, self.settings, self.eval_env, self.label = cfg, run_dir, settings, eval_env, label
+        torch.manual_seed(cfg.seed)
+        self.env = make_training_env(cfg, settings.collector.num_envs, seed=cfg.seed)
+        self.learner = make_learner(settings, self.env.action_spec_unbatched, initial)
+        self.buffer = make_replay_buffer(settings)
+        if initial is not None and cfg.get("init_from_replay_buffer"):
+            fine_tune.load_replay_buffer(self.buffer, initial)
+        if cfg.resume:
+            self.progress = progress = resume_from_last_checkpoint(run_dir, self.learner, self.buffer, self.env)
+            source = f"resuming at frame {progress.frames:,}"
+        else:
+            self.progress = progress = Progress()
+            source = f"from {initial.path}" if initial else "fresh"
+        log.info(f"{label}run dir {run_dir}: {cfg.algo.name} on plant {cfg.plant.name}, seed {cfg.seed}, {source}, "
+                 f"up to {settings.train.max_frames:,} frames")  # fmt: skip
+        self.collector = Collector(
+            self.env,
+            make_exploration_policy(settings.algo, self.learner.actor, self.env.action_spec_unbatched),
+            frames_per_batch=settings.collector.frames_per_batch,
+            total_frames=-1,
+            # A run from a trained agent explores with it (and its noise) from the first frame.
+            init_random_frames=0 if initial else max(0, settings.collector.init_random_frames - progress.frames),
+        )
+        self._batches = iter(self.collector)
+        self.logger = make_logger(settings.logger, run_dir, OmegaConf.to_container(cfg, resolve=True))
+        self.to_transitions = NStepTransitions(settings.replay_buffer.n_steps, settings.algo.gamma)
+        self.stored_keys = transition_keys(settings.algo) + self.to_transitions.added_keys
+        self.schedule = Schedule(progress.frames, settings)
+        self.meter = TrainingMeter(settings, progress, show_bar=not label)
+        self.losses: dict[str, Tensor] = {}  # the last value of each loss term, for the log
+        self.resume_dir = run_dir  # what an interrupted run's message tells the user to resume
+
+    def collect(self) -> TensorDictBase:
+        """The collector's next batch [num_envs, T], stored in the buffer and counted."""
+        batch = next(self._batches)
+        transitions = self.to_transitions(batch)
+        if transitions is not None:
+            self.buffer.extend(transitions.select(*self.stored_keys))
+        self.meter.add_batch(batch)
+        return batch
+
+    def samples(self, batch: TensorDictBase) -> TensorDictBase | None:
+        """This batch's mini-batches [updates, batch size] (None during the random frames). One draw for all
+        of them: the buffer does not change between them, so this is the distribution of separate draws
+        without their per-call overhead."""
+        updates = round(batch.numel() * self.settings.collector.updates_per_frame)
+        if self.progress.frames < self.settings.collector.init_random_frames or updates == 0:
+            return None
+        batch_size = self.settings.replay_buffer.batch_size
+        return self.buffer.sample(updates * batch_size).reshape(updates, batch_size)
+
+    def after_learning(self, batch: TensorDictBase, interrupted: bool) -> str:
+        """Evaluate the averaged actor when due, log, checkpoint; why the run stops ("" to go on)."""
+        progress, learner, run_dir = self.progress, self.learner, self.run_dir
+        self.meter.tick()
+        if self.schedule.due("eval", progress.frames):
+            actor = learner.averaged_actor.module
+            eval_return, success_rate = evaluate(self.eval_env, actor, seed=self.cfg.seed + 10_000)
+            progress.record_success(success_rate)
+            self.meter.log_evaluation(self.logger, eval_return)
+            log.info(
+                f"{self.label}frames {progress.frames:,}: evaluation success {progress.last_eval_success:.2f}, "
+                f"return {eval_return:.1f} (best so far {max(eval_return, progress.best_eval_return):.1f})"
+            )
+            if eval_return > progress.best_eval_return:
+                progress.best_eval_return = eval_return
+                checkpoint.atomic_save(learner.actor_state(progress.frames), run_dir / BEST_CHECKPOINT)
+        if self.schedule.due("log", progress.frames):
+            self.meter.log_training(self.logger, self.losses)
+        self.meter.show(batch.numel())
+        reason = stop_reason(self.settings, progress, interrupted, self.resume_dir)
+        if reason or self.schedule.due("checkpoint", progress.frames):
+            save_last_checkpoint(run_dir, self.cfg, learner, self.buffer, progress)
+        return reason
+
+    def close(self) -> None:
+        self.collector.shutdown()
+        self.meter.close()
+        self.logger.close()
+
+    def finish(self, reason: str) -> dict:
+        """Close the run: actor.pt, agent.pt and summary.json (returned)."""
+        self.close()
+        progress = self.progress
+        checkpoint.atomic_save(self.learner.actor_state(progress.frames), self.run_dir / FINAL_ACTOR)
+        checkpoint.atomic_save(self.learner.agent_state(progress.frames), self.run_dir / FINAL_AGENT)
+        summary = run_summary(reason, progress)
+        write_json(self.run_dir / SUMMARY, summary)
+        log.info(f"{self.label}stopped: {reason} after {progress.frames} frames, {progress.episodes} episodes; "
+                 f"run dir {self.run_dir}")  # fmt: skip
+        return summary
+
+
+class RandomStream:
+    """A torch RNG state of its own: code under `with stream:` draws from it, the global state is kept aside."""
+
+    def __init__(self, state: Tensor) -> None:
+        self.state = state
+
+    def __enter__(self) -> None:
+        self._outer = torch.get_rng_state()
+        torch.set_rng_state(self.state)
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.state = torch.get_rng_state()
+        torch.set_rng_state(self._outer)
+
+
+SEED_DIR = "seed_{}"  # a vectorized run's seed n: a whole single-seed run directory
+
+
+def _train_vectorized_seeds(cfg: DictConfig, run_dir: Path, settings: Settings) -> dict:
+    """`train.vectorized_seeds = K`: seeds seed .. seed + K - 1 side by side, each a `SeedRun` in
+    `<run dir>/seed_<n>/` (its own env, buffer, exploration, evaluation, checkpoints, logs and config: a run
+    directory that rip-eval, rip-export and `resume=` take as any other), their learners stepped as one
+    `StackedTD3`. Each seed draws its initial networks, collection and mini-batches from its own RNG stream,
+    seeded as a single run's; the stacked update (the target policy's noise) draws from one stream of its
+    own. A seed that stops keeps its slot in the stack; its results are no longer read.
+
+    The top `summary.json` holds each seed's."""
+    seeds = list(range(cfg.seed, cfg.seed + settings.train.vectorized_seeds))
+    single = replace(settings, train=replace(settings.train, vectorized_seeds=1))
+    eval_env = make_env(cfg, batch_size=(settings.train.eval_episodes,))  # seeded per evaluation: shared
+    runs, streams = [], []
+    for seed in seeds:
+        seed_dir = run_dir / SEED_DIR.format(seed)
+        seed_cfg = seed_run_config(cfg, seed, seed_dir)
+        if not cfg.resume:
+            write_seed_run_directory(run_dir, seed_dir, seed_cfg)
+        run = SeedRun(seed_cfg, seed_dir, single, eval_env, label=f"seed {seed}: ")
+        run.resume_dir = run_dir
+        # A resumed seed whose run had stopped on its criterion (or has no frames left) stays as it was.
+        if cfg.resume and stop_reason(single, run.progress, False, run_dir):
+            run.close()
+            continue
+        runs.append(run)
+        streams.append(RandomStream(torch.get_rng_state()))
+    if not runs:
+        return vectorized_summary(run_dir, seeds)
+    frames = {run.progress.frames for run in runs}
+    if len(frames) != 1:
+        behind = min(runs, key=lambda run: run.progress.frames)
+        raise RunDirectoryError(f"resume = {run_dir}: the seeds' last.pt are at different frames "
+                                f"({sorted(frames)}: killed while checkpointing); resume each seed alone, "
+                                f"e.g. resume={behind.run_dir}")  # fmt: skip
+    stacked = StackedTD3([run.learner for run in runs], settings.train.compile_update)
+    torch.manual_seed(cfg.seed + 1_000_000 + frames.pop())  # the stacked update's stream
+    updates = runs[0].progress.updates
+    stopped: dict[int, str] = {}
+    with sigint_flag() as interrupted:
+        while len(stopped) < len(runs):
+            batches, samples = [None] * len(runs), [None] * len(runs)
+            for k, (run, stream) in enumerate(zip(runs, streams, strict=True)):
+                if k not in stopped:
+                    with stream:
+                        batches[k] = run.collect()
+                        samples[k] = run.samples(batches[k])
+            learning = [k for k, sample in enumerate(samples) if sample is not None]
+            if learning:  # every seed has the same frames: all of them or none past the random frames
+                filler = samples[learning[0]]  # a stopped seed's slot learns from any data, unread
+                stacks = torch.stack([filler if sample is None else sample for sample in samples], 1).unbind(0)
+                logged: dict[str, Tensor] = {}
+                for stack in stacks:
+                    updates += 1
+                    logged.update(stacked.update(stack, updates))
+                for k in learning:
+                    stacked.copy_to(k, runs[k].learner)
+                    runs[k].progress.updates = updates
+                    runs[k].losses.update({name: value[k] for name, value in logged.items()})
+            for k, (run, stream) in enumerate(zip(runs, streams, strict=True)):
+                if k not in stopped:
+                    with stream:
+                        reason = run.after_learning(batches[k], interrupted.raised)
+                        if reason:
+                            stopped[k] = reason
+                            run.finish(reason)
+    return vectorized_summary(run_dir, seeds)
+
+
+def seed_run_config(cfg: DictConfig, seed: int, seed_dir: Path) -> DictConfig:
+    """Seed `seed`'s config: a single-seed run's (train.vectorized_seeds 1), resuming `seed_dir` if `cfg` resumes."""
+    seed_cfg = OmegaConf.merge(cfg, {"seed": seed, "train": {"vectorized_seeds": 1}})
+    seed_cfg.resume = str(seed_dir) if cfg.resume else None
+    return seed_cfg
+
+
+def write_seed_run_directory(run_dir: Path, seed_dir: Path, seed_cfg: DictConfig) -> None:
+    """`seed_dir/.hydra/`: the seed's config and the run's Hydra choices, as Hydra writes them for a run."""
+    hydra_dir = seed_dir / ".hydra"
+    hydra_dir.mkdir(parents=True, exist_ok=True)
+    write_text(hydra_dir / "config.yaml", OmegaConf.to_yaml(seed_cfg))
+    shutil.copyfile(run_dir / ".hydra" / "hydra.yaml", hydra_dir / "hydra.yaml")
+
+
+def vectorized_summary(run_dir: Path, seeds: list[int]) -> dict:
+    """The top `summary.json` of a vectorized run: each seed's `summary.json` by seed."""
+    summary = {"seeds": {seed: json.loads((run_dir / SEED_DIR.format(seed) / SUMMARY).read_text()) for seed in seeds}}
     write_json(run_dir / SUMMARY, summary)
-    log.info(f"stopped: {reason} after {progress.frames} frames, {progress.episodes} episodes; run dir {run_dir}")
     return summary
 
 
@@ -355,14 +520,14 @@ class Schedule:
 class TrainingMeter:
     """The counters of `Progress` a batch moves, the wall time, the progress bar and the logged scalars."""
 
-    def __init__(self, settings: Settings, progress: Progress) -> None:
+    def __init__(self, settings: Settings, progress: Progress, show_bar: bool = True) -> None:
         self.settings, self.progress = settings, progress
         self.started = self.last_tick = time.perf_counter()
         self.frames_at_start = progress.frames
         self.last_log = (self.started, progress.frames)
         self.returns_since_log: list[float] = []
         self.bar = tqdm(total=settings.train.max_frames, initial=progress.frames, unit="frames", file=sys.stdout,
-                        mininterval=2.0)  # fmt: skip
+                        mininterval=2.0, disable=not show_bar)  # fmt: skip
 
     def add_batch(self, batch: TensorDictBase) -> None:
         """Count a collector batch [num_envs, T]. The stopping rule's window counts only episodes from the
@@ -485,8 +650,10 @@ def hydra_main(cfg: DictConfig) -> float:
     except RipError as error:
         remove_unused_run_directory(cfg)
         raise SystemExit(f"rip-train: error: {error}") from None
-    frames = summary["first_full_success_frames"]
-    return float(frames if frames is not None else 2 * cfg.train.max_frames)
+    per_seed = summary["seeds"].values() if "seeds" in summary else [summary]
+    frames = [seed["first_full_success_frames"] for seed in per_seed]
+    # a vectorized run: the mean over its seeds
+    return sum(float(f if f is not None else 2 * cfg.train.max_frames) for f in frames) / len(frames)
 
 
 @quiet_on_broken_pipe

@@ -33,6 +33,7 @@ KEYS_FIXED_BY_A_CHECKPOINT = (
     "replay_buffer.",
     "collector.num_envs",
     "collector.frames_per_batch",
+    "train.vectorized_seeds",
 )
 
 

@@ -41,6 +41,7 @@ VALUES_BEFORE_THE_OPTION: dict[str, Any] = {
     "replay_buffer.n_steps": 1,
     "train.actor_hold_frames": 0,
     "train.stop_success_rate": math.inf,  # only the window return, max_episodes and max_frames stopped a run
+    "train.vectorized_seeds": 1,
 }
 
 
@@ -137,6 +138,12 @@ class TrainConfig:
     # the loaded actor's values, so that its first updates do not follow a random critic
     actor_hold_frames: int
     stop_success_rate: float  # stop once an evaluation's success rate reaches this
+    # seeds seed, seed + 1, ... trained side by side in this process, their updates stacked (rl/stacked.py)
+    vectorized_seeds: int
+
+    def __post_init__(self) -> None:
+        if self.vectorized_seeds < 1:
+            raise ValueError(f"vectorized_seeds = {self.vectorized_seeds}: expected an integer >= 1")
 
 
 @dataclass(frozen=True)

@@ -120,11 +120,14 @@ def test_a_tracker_logs_beside_the_csv_files_that_rip_eval_and_rip_export_read(t
         ("algo.gama=0.9", "algo: unknown key(s) gama (did you mean gamma?) (known: "),  # not Hydra's 5 lines
         ("resume=/nonexistent/run", "resume = /nonexistent/run: not a run directory"),
         ("hydra.run.dir=/proc/rip-run", "hydra.run.dir = /proc/rip-run: cannot write there (/proc: "),
+        ("train.vectorized_seeds=0", "train: vectorized_seeds = 0: expected an integer >= 1"),
+        ("algo=ddpg train.vectorized_seeds=2", "algo.name = ddpg: train.vectorized_seeds = 2 stacks fresh TD3 "
+         "agents (algo=td3, no init_from, no actor_hold_frames)"),
     ],
 )  # fmt: skip
 def test_a_config_mistake_is_one_line_before_training_and_leaves_no_run_directory(tmp_path, override, message):
     run_dir = tmp_path / "run"
-    result = _run(run_dir, override, timeout=120)
+    result = _run(run_dir, *override.split(), timeout=120)
     assert result.returncode != 0
     assert "Traceback" not in result.stderr
     assert result.stderr.strip().splitlines()[-1].startswith(f"rip-train: error: {message}"), result.stderr[-2000:]
@@ -268,6 +271,65 @@ def test_same_seed_same_frames_and_losses(tmp_path):
     assert torch.equal(
         frames[0]["_storage"]["_storage"]["observation"][:640], frames[1]["_storage"]["_storage"]["observation"][:640]
     )
+
+
+def _tensors(state) -> list[torch.Tensor]:
+    """Every tensor in a checkpoint's nested dicts, in a fixed order."""
+    if isinstance(state, torch.Tensor):
+        return [state]
+    if isinstance(state, TensorDict):
+        return [state.get(key) for key in sorted(state.keys(True, True), key=str)]
+    if isinstance(state, dict):
+        return [tensor for key in sorted(state, key=str) for tensor in _tensors(state[key])]
+    return []
+
+
+def test_vectorized_seeds_are_each_the_run_it_would_be_alone_until_the_first_update(tmp_path):
+    """Three batches of random actions (96 frames, before init_random_frames): seed 4 of a run of seeds 3 and 4
+    holds, bit for bit, the initial agent, the replay buffer and the RNG state of `rip-train seed=4` alone."""
+    together, alone = tmp_path / "together", tmp_path / "alone"
+    results = _run_side_by_side((together, ["seed=3", "train.vectorized_seeds=2", "train.max_frames=96"]),
+                                (alone, ["seed=4", "train.max_frames=96"]))  # fmt: skip
+    for result in results:
+        assert result.returncode == 0, result.stderr[-3000:]
+    ours, theirs = (checkpoint.load(path / "last.pt") for path in (together / "seed_4", alone))
+    for counter in ("frames", "episodes", "updates", "recent_returns"):
+        assert ours["progress"][counter] == theirs["progress"][counter], counter
+    assert ours["progress"]["frames"] == 96
+    for key in ("actor", "loss", "replay_buffer", "torch_rng"):
+        pairs = list(zip(_tensors(ours[key]), _tensors(theirs[key]), strict=True))
+        # the buffer's storage past its 96 transitions was never written
+        pairs = [(a[:96], b[:96]) if key == "replay_buffer" and a.dim() else (a, b) for a, b in pairs]
+        assert pairs and all(torch.equal(a, b) for a, b in pairs), key
+    seed_config = OmegaConf.load(together / "seed_4" / ".hydra" / "config.yaml")
+    assert seed_config.seed == 4 and seed_config.train.vectorized_seeds == 1
+    summary = json.loads((together / "summary.json").read_text())
+    assert sorted(summary["seeds"]) == ["3", "4"] and summary["seeds"]["3"]["frames"] == 96
+
+
+def test_vectorized_seeds_learn_side_by_side_and_resume_as_one_run(tmp_path):
+    """Two seeds past their first updates, then resumed with more frames: each seed's counters continue, it
+    logs each step once, and its run directory is one that rip-eval loads and a single-seed resume continues."""
+    first = _run(tmp_path, "seed=3", "train.vectorized_seeds=2", "train.max_frames=160")
+    assert first.returncode == 0, first.stderr[-3000:]
+    saved = {seed: checkpoint.load(tmp_path / f"seed_{seed}" / "last.pt") for seed in (3, 4)}
+    assert saved[3]["progress"]["updates"] > 0
+    assert not torch.equal(_tensors(saved[3]["actor"])[0], _tensors(saved[4]["actor"])[0])
+    result = _run(tmp_path, f"resume={tmp_path}", "train.max_frames=224")
+    assert result.returncode == 0, result.stderr[-3000:]
+    updates_per_frame = compose_config().collector.updates_per_frame
+    env = make_env(compose_config(), batch_size=(2,))
+    for seed in (3, 4):
+        seed_dir = tmp_path / f"seed_{seed}"
+        resumed = checkpoint.load(seed_dir / "last.pt")["progress"]
+        assert resumed["frames"] == 224
+        assert resumed["updates"] == saved[seed]["progress"]["updates"] + round(64 * updates_per_frame)
+        for name, steps in _csv_steps(seed_dir).items():
+            assert steps == sorted(set(steps)), f"{name}: {steps}"
+        assert load_policy("checkpoint", seed_dir / "actor.pt", env) is not None
+    alone = _run(tmp_path / "seed_4", "resume=" + str(tmp_path / "seed_4"), "train.max_frames=256")
+    assert alone.returncode == 0, alone.stderr[-3000:]
+    assert "seed 4, resuming at frame 224" in alone.stderr + alone.stdout
 
 
 def test_multirun_sweeps_seeds_through_the_joblib_launcher(tmp_path):

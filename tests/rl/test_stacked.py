@@ -1,0 +1,78 @@
+"""K TD3 agents stacked into one update (`train.vectorized_seeds`) take the steps K separate learners take."""
+
+import dataclasses
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from rip_torchrl.config import compose_config
+from rip_torchrl.rl.learner import make_learner
+from rip_torchrl.rl.settings import Settings
+from rip_torchrl.rl.stacked import StackedTD3, matches_learners
+from rip_torchrl.train import make_training_env, transition_keys
+
+# Without noise draws (a vmap draws them per agent, a learner from the global stream) the maths is the same.
+NOISELESS = ["algo.policy_noise=0.0", "algo.smoothness_spatial_weight=0.0", "algo.smoothness_temporal_weight=0.1"]
+
+
+def _learners(agents: int, *overrides: str, compile_update: bool = False):
+    cfg = compose_config([*NOISELESS, *overrides])
+    settings = Settings.from_config(cfg)
+    settings = dataclasses.replace(settings, train=dataclasses.replace(settings.train, compile_update=compile_update))
+    env = make_training_env(cfg, num_envs=4, seed=0)
+    learners = []
+    for agent in range(agents):
+        torch.manual_seed(agent)
+        learners.append(make_learner(settings, env.action_spec_unbatched))
+    with torch.no_grad():
+        transitions = env.rollout(64, break_when_any_done=False).reshape(-1).select(*transition_keys(settings.algo))
+    generator = torch.Generator().manual_seed(0)
+    stacks = [torch.stack([transitions[torch.randperm(256, generator=generator)[:128]] for _ in range(agents)])
+              for _ in range(6)]  # fmt: skip
+    return learners, stacks
+
+
+def _first_actor_weight(learner) -> torch.Tensor:
+    return next(learner.actor.parameters())
+
+
+def test_stacked_agents_take_the_steps_of_separate_learners_and_copy_back_every_piece_of_their_state():
+    learners, stacks = _learners(3)
+    # different initial networks, different mini-batches: a mix-up of agents would show
+    assert not torch.equal(_first_actor_weight(learners[0]), _first_actor_weight(learners[1]))
+    copies, _ = _learners(3)
+    difference = matches_learners(StackedTD3(learners, compile_update=False), learners, stacks, copies)
+    assert difference < 1e-5
+
+
+def test_the_compiled_stack_steps_as_the_eager_one():
+    learners, stacks = _learners(2, compile_update=True)
+    eager, compiled = StackedTD3(learners, compile_update=False), StackedTD3(learners, compile_update=True)
+    for index, stack in enumerate(stacks, start=1):
+        eager.update(stack, index)
+        compiled.update(stack, index)
+    pairs = zip(eager.weights.values(True, True), compiled.weights.values(True, True), strict=True)
+    assert max((a - b).abs().max().item() for a, b in pairs) < 1e-5
+    # the stacks stepped copies: the learners stand where they were
+    assert not torch.equal(eager.weights["actor_network_params"][0].values(True, True).__next__(),
+                           _first_actor_weight(learners[0]))  # fmt: skip
+
+
+def test_a_stack_continues_each_learners_adam_state():
+    learners, stacks = _learners(2)
+    for index, stack in enumerate(stacks[:2], start=1):  # the learners step on their own first
+        for agent, learner in enumerate(learners):
+            learner.update(stack[agent], index, frames=10**9)
+    stacked = StackedTD3(learners, compile_update=False)
+    first = next(iter(learners[1].critic_optimizer.state.values()))["exp_avg"]
+    assert torch.equal(stacked._critic_adam.first_moments[0][1], first) and first.abs().sum() > 0
+    copy = TensorDict.from_module(learners[1].loss).clone()
+    stacked.copy_to(1, learners[1])  # nothing stepped since: the same state comes back
+    assert (TensorDict.from_module(learners[1].loss) == copy).all()
+
+
+def test_only_td3_agents_without_an_anchor_stack():
+    learners, _ = _learners(1, "algo=ddpg")
+    with pytest.raises(ValueError, match=r"algo\.name = ddpg: stacked agents are TD3 agents without an anchor"):
+        StackedTD3(learners)
