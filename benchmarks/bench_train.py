@@ -44,8 +44,12 @@ NUM_ENVS = _COLLECTOR.num_envs
 GOAL_FRAMES, GOAL_MINUTES = 100_000, 10.0
 
 
+def _table_row(what: str, result: str, command: str = "make bench-train") -> str:
+    return f"| {what} | `{command}` | {result} | {machine()} | {today()} | {commit()} |"
+
+
 def _row(what: str, result: str) -> str:
-    return f"| {what} | `make bench-train` | {result} | {machine()} | {today()} | {commit()} |"
+    return _table_row(what, result)
 
 
 def _scalars(run_dir: Path, name: str) -> list[tuple[int, float]]:
@@ -124,6 +128,18 @@ def vectorized_seeds(args: argparse.Namespace, scratch: Path) -> list[str]:
     """`rip-train train.vectorized_seeds=K` (seeds 0..K-1) on one core while the same seeds run one by one as
     separate `rip-train seed=N` on the other, each with one thread."""
     seeds = list(range(args.agents))
+    bench = " ".join(
+        [
+            "python benchmarks/bench_train.py seeds",
+            f"--agents {args.agents}",
+            f"--max-frames {args.max_frames}",
+            *(["--overrides", *args.overrides] if args.overrides else []),
+        ]
+    )
+
+    def _row(what: str, result: str) -> str:
+        return _table_row(what, result, bench)
+
     common = [f"train.max_frames={args.max_frames}", "train.eval_episodes=100",
               f"train.eval_every_frames={args.eval_every}", "train.stop_success_rate=1.0", *args.overrides]  # fmt: skip
     stacked_dir = scratch / "stacked"
