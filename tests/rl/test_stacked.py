@@ -1,4 +1,7 @@
-"""K TD3 agents stacked into one update (`train.vectorized_seeds`) take the steps K separate learners take."""
+"""K TD3 agents stacked into one update (`train.vectorized_seeds`) take the steps K separate learners take.
+
+Eager here: compiling the vmapped step takes about two minutes. `make bench-train` (bench_train.py stacked) checks the
+compiled stack against separate learners the same way before it times it, and fails above 1e-5."""
 
 import dataclasses
 
@@ -16,10 +19,10 @@ from rip_torchrl.train import make_training_env, transition_keys
 NOISELESS = ["algo.policy_noise=0.0", "algo.smoothness_spatial_weight=0.0", "algo.smoothness_temporal_weight=0.1"]
 
 
-def _learners(agents: int, *overrides: str, compile_update: bool = False):
+def _learners(agents: int, *overrides: str):
     cfg = compose_config([*NOISELESS, *overrides])
     settings = Settings.from_config(cfg)
-    settings = dataclasses.replace(settings, train=dataclasses.replace(settings.train, compile_update=compile_update))
+    settings = dataclasses.replace(settings, train=dataclasses.replace(settings.train, compile_update=False))
     env = make_training_env(cfg, num_envs=4, seed=0)
     learners = []
     for agent in range(agents):
@@ -44,19 +47,6 @@ def test_stacked_agents_take_the_steps_of_separate_learners_and_copy_back_every_
     copies, _ = _learners(3)
     difference = matches_learners(StackedTD3(learners, compile_update=False), learners, stacks, copies)
     assert difference < 1e-5
-
-
-def test_the_compiled_stack_steps_as_the_eager_one():
-    learners, stacks = _learners(2, compile_update=True)
-    eager, compiled = StackedTD3(learners, compile_update=False), StackedTD3(learners, compile_update=True)
-    for index, stack in enumerate(stacks, start=1):
-        eager.update(stack, index)
-        compiled.update(stack, index)
-    pairs = zip(eager.weights.values(True, True), compiled.weights.values(True, True), strict=True)
-    assert max((a - b).abs().max().item() for a, b in pairs) < 1e-5
-    # the stacks stepped copies: the learners stand where they were
-    assert not torch.equal(eager.weights["actor_network_params"][0].values(True, True).__next__(),
-                           _first_actor_weight(learners[0]))  # fmt: skip
 
 
 def test_a_stack_continues_each_learners_adam_state():
