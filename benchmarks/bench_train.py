@@ -44,12 +44,8 @@ NUM_ENVS = _COLLECTOR.num_envs
 GOAL_FRAMES, GOAL_MINUTES = 100_000, 10.0
 
 
-def _table_row(what: str, result: str, command: str = "make bench-train") -> str:
+def _row(what: str, result: str, command: str = "make bench-train") -> str:
     return f"| {what} | `{command}` | {result} | {machine()} | {today()} | {commit()} |"
-
-
-def _row(what: str, result: str) -> str:
-    return _table_row(what, result)
 
 
 def _scalars(run_dir: Path, name: str) -> list[tuple[int, float]]:
@@ -83,16 +79,14 @@ def learn(args: argparse.Namespace, scratch: Path) -> list[str]:
             if not together:
                 train_run(run_dir, [f"seed={seed}", *common])
             stop = json.loads((run_dir / "summary.json").read_text())["stop_reason"]
-            success = _scalars(run_dir, "eval/success_rate")
-            elapsed = dict(_scalars(run_dir, "eval/elapsed_s"))
-            first = next((frames for frames, rate in success if rate >= 1.0), None)
-            best = max((rate for _, rate in success), default=0.0)
+            first = _first_full_success(run_dir)
             if first is None:
+                best = max((rate for _, rate in _scalars(run_dir, "eval/success_rate")), default=0.0)
                 result = f"no 100 % success within {args.max_frames:,} frames (best {best:.0%})"
             else:
-                reached.append((first, elapsed[first] / 60))
-                result = f"100 % success at {first:,} frames, {elapsed[first] / 60:.1f} min"
-            total = max(elapsed.values(), default=0.0) / 60
+                reached.append(first)
+                result = f"100 % success at {first[0]:,} frames, {first[1]:.1f} min"
+            total = max((seconds for _, seconds in _scalars(run_dir, "eval/elapsed_s")), default=0.0) / 60
             what = f"{algo} seed {seed}: first 100 % success on 100 seeded resets"
             row = _row(what, f"{result}; {total:.1f} min in all, {stop}")
             print(row, flush=True)
@@ -137,9 +131,6 @@ def vectorized_seeds(args: argparse.Namespace, scratch: Path) -> list[str]:
         ]
     )
 
-    def _row(what: str, result: str) -> str:
-        return _table_row(what, result, bench)
-
     common = [f"train.max_frames={args.max_frames}", "train.eval_episodes=100",
               f"train.eval_every_frames={args.eval_every}", "train.stop_success_rate=1.0", *args.overrides]  # fmt: skip
     stacked_dir = scratch / "stacked"
@@ -159,7 +150,7 @@ def vectorized_seeds(args: argparse.Namespace, scratch: Path) -> list[str]:
         return ", ".join(f"{seed}: {'none' if r is None else f'{r[0] // 1000}k'}" for seed, r in results.items())
 
     rows = [_row(f"frames to the first 100 % evaluation per seed, {what}",
-                 f"in one process: {described(together)}; alone: {described(alone)}")]  # fmt: skip
+                 f"in one process: {described(together)}; alone: {described(alone)}", bench)]  # fmt: skip
     reached_together = [r for r in together.values() if r is not None]
     reached_alone = [r for r in alone.values() if r is not None]
     if reached_together and reached_alone:
@@ -167,17 +158,17 @@ def vectorized_seeds(args: argparse.Namespace, scratch: Path) -> list[str]:
         rows.append(_row(f"frames to the first 100 %, {what}",
                          f"in one process {_spread(frames_together, ',.0f')} ({len(frames_together)} of "
                          f"{len(seeds)}); alone {_spread(frames_alone, ',.0f')} "
-                         f"({len(frames_alone)} of {len(seeds)})"))  # fmt: skip
+                         f"({len(frames_alone)} of {len(seeds)})", bench))  # fmt: skip
         single = statistics.median(r[1] for r in reached_alone)
         if len(reached_together) == len(seeds):
             every = max(r[1] for r in reached_together)
             rows.append(_row(f"wall time until all {len(seeds)} seeds in one process had their first 100 % / a "
                              f"single seed's run to it (median of the separate runs), {what} (issue 22's goal <= 2.5x)",
-                             f"{every:.1f} min / {single:.1f} min = **{every / single:.2f}x**"))  # fmt: skip
+                             f"{every:.1f} min / {single:.1f} min = **{every / single:.2f}x**", bench))  # fmt: skip
         per_frame = [together[s][1] / together[s][0] / (alone[s][1] / alone[s][0]) for s in seeds
                      if together[s] and alone[s]]  # fmt: skip
         rows.append(_row(f"wall time per frame, one process of {len(seeds)} seeds / one seed alone, {what}",
-                         f"{_spread(per_frame, '.2f')}x over the seeds that reached 100 % in both"))  # fmt: skip
+                         f"{_spread(per_frame, '.2f')}x over the seeds that reached 100 % in both", bench))  # fmt: skip
     for row in rows:
         print(row, flush=True)
     return rows

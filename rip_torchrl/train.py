@@ -204,9 +204,10 @@ def check_config(cfg: DictConfig) -> None:
     if cfg.get("init_from") and not cfg.get("resume"):
         fine_tune.initial_agent_file(cfg.init_from)  # read once, in _train
     if cfg.train.vectorized_seeds > 1:
-        for key, value in (("algo.name", cfg.algo.name), ("init_from", cfg.get("init_from")),
-                           ("train.actor_hold_frames", cfg.train.actor_hold_frames)):  # fmt: skip
-            if value and value != "td3":
+        refused = {"algo.name": None if cfg.algo.name == "td3" else cfg.algo.name, "init_from": cfg.get("init_from"),
+                   "train.actor_hold_frames": cfg.train.actor_hold_frames}  # fmt: skip
+        for key, value in refused.items():
+            if value:
                 raise ConfigError(f"{key} = {value}: train.vectorized_seeds = {cfg.train.vectorized_seeds} "
                                   "stacks fresh TD3 agents (algo=td3, no init_from, no actor_hold_frames)")  # fmt: skip
     if cfg.algo.get("anchor_weight") and not cfg.get("init_from"):
@@ -267,8 +268,12 @@ class SeedRun:
     several side by side, their learners stepped as one stack."""
 
     def __init__(self, cfg: DictConfig, run_dir: Path, settings: Settings, eval_env: TransformedEnv,
-                 initial: fine_tune.InitialAgent | None = None, label: str = "") -> None:  # fmt: skip
+                 initial: fine_tune.InitialAgent | None = None, label: str = "",
+                 resume_dir: Path | None = None) -> None:  # fmt: skip
+        """`label` prefixes its log lines; `resume_dir` (default `run_dir`) is what an interrupted run's message
+        tells the user to resume."""
         self.cfg, self.run_dir, self.settings, self.eval_env, self.label = cfg, run_dir, settings, eval_env, label
+        self.resume_dir = resume_dir or run_dir
         torch.manual_seed(cfg.seed)
         self.env = make_training_env(cfg, settings.collector.num_envs, seed=cfg.seed)
         self.learner = make_learner(settings, self.env.action_spec_unbatched, initial)
@@ -298,7 +303,6 @@ class SeedRun:
         self.schedule = Schedule(progress.frames, settings)
         self.meter = TrainingMeter(settings, progress, show_bar=not label)
         self.losses: dict[str, Tensor] = {}  # the last value of each loss term, for the log
-        self.resume_dir = run_dir  # what an interrupted run's message tells the user to resume
 
     def collect(self) -> TensorDictBase:
         """The collector's next batch [num_envs, T], stored in the buffer and counted."""
@@ -397,8 +401,7 @@ def _train_vectorized_seeds(cfg: DictConfig, run_dir: Path, settings: Settings) 
         seed_cfg = seed_run_config(cfg, seed, seed_dir)
         if not cfg.resume:
             write_seed_run_directory(run_dir, seed_dir, seed_cfg)
-        run = SeedRun(seed_cfg, seed_dir, single, eval_env, label=f"seed {seed}: ")
-        run.resume_dir = run_dir
+        run = SeedRun(seed_cfg, seed_dir, single, eval_env, label=f"seed {seed}: ", resume_dir=run_dir)
         # A resumed seed whose run had stopped on its criterion (or has no frames left) stays as it was.
         if cfg.resume and stop_reason(single, run.progress, False, run_dir):
             run.close()

@@ -262,6 +262,17 @@ def _clipped(gradients: list[Tensor], max_norm: float) -> list[Tensor]:
     return [gradient * coefficient for gradient in gradients]
 
 
+def create_adam_state(optimizer: torch.optim.Adam) -> None:
+    """Each parameter's Adam state (step, moments) as `Adam.step` creates it on its first call, where it has none."""
+    for group in optimizer.param_groups:
+        for parameter in group["params"]:
+            state = optimizer.state[parameter]
+            if not state:
+                state["step"] = torch.tensor(0.0, dtype=_get_scalar_dtype())
+                state["exp_avg"] = torch.zeros_like(parameter, memory_format=torch.preserve_format)
+                state["exp_avg_sq"] = torch.zeros_like(parameter, memory_format=torch.preserve_format)
+
+
 def _adam_with_gradients(optimizer: torch.optim.Adam) -> Callable[[list[Tensor]], None]:
     """`step(gradients)`: `optimizer.step()` with the gradients given in the order of its parameters instead
     of read from `.grad`: the call of `torch.optim.adam.adam` that `Adam.step` makes, on the optimizer's own
@@ -274,12 +285,7 @@ def _adam_with_gradients(optimizer: torch.optim.Adam) -> Callable[[list[Tensor]]
     if group["amsgrad"] or group["fused"]:
         raise ValueError("the compiled update steps plain Adam (no amsgrad, not fused)")
     parameters = group["params"]
-    for parameter in parameters:
-        state = optimizer.state[parameter]
-        if not state:
-            state["step"] = torch.tensor(0.0, dtype=_get_scalar_dtype())
-            state["exp_avg"] = torch.zeros_like(parameter, memory_format=torch.preserve_format)
-            state["exp_avg_sq"] = torch.zeros_like(parameter, memory_format=torch.preserve_format)
+    create_adam_state(optimizer)
     beta1, beta2 = group["betas"]
 
     def step(gradients: list[Tensor]) -> None:

@@ -20,7 +20,7 @@ from torch import Tensor
 from torch.optim.adam import adam
 
 from rip_torchrl.rl.agents import actor_parameters, critic_loss_keys, critic_parameters, make_critic_loss
-from rip_torchrl.rl.learner import Learner, _loss_terms, actor_penalties, functional_objective
+from rip_torchrl.rl.learner import Learner, _loss_terms, actor_penalties, create_adam_state, functional_objective
 
 Key = tuple[str, ...]
 
@@ -31,53 +31,47 @@ def _parameters_by_key(learner: Learner) -> dict[Key, torch.nn.Parameter]:
 
 class _StackedAdam:
     """`torch.optim.Adam` of one optimizer of every agent at once, on the stacked tensors: elementwise, so
-    each agent's slice steps as its own Adam would. The moments start as the learners' (an Adam that never
-    stepped has none yet: zeros, as its first step would create them); the agents step together, so one
-    step count serves them all."""
+    each agent's slice steps as its own Adam would. The moments start as the learners' (created as Adam's first
+    step would, where a learner never stepped), the hyperparameters are theirs; the agents step together, so
+    one step count serves them all."""
 
-    def __init__(self, stacked: TensorDictBase, keys: list[Key], lr: float, optimizers: list[torch.optim.Adam],
+    def __init__(self, stacked: TensorDictBase, keys: list[Key], optimizers: list[torch.optim.Adam],
                  learners: list[Learner]) -> None:  # fmt: skip
-        self.keys, self.lr = keys, lr
+        self.keys = keys
         self.parameters = [stacked.get(key) for key in keys]
-        states = [
-            self._states(optimizer, learner, keys) for optimizer, learner in zip(optimizers, learners, strict=True)
-        ]
+        (self.group,) = optimizers[0].param_groups
+        states = [self._states(optimizer, learner) for optimizer, learner in zip(optimizers, learners, strict=True)]
         self.first_moments = [torch.stack([s[i]["exp_avg"] for s in states]).contiguous() for i in range(len(keys))]
         self.second_moments = [torch.stack([s[i]["exp_avg_sq"] for s in states]).contiguous() for i in range(len(keys))]
         counts = {float(s[i]["step"]) for s in states for i in range(len(keys))}
         if len(counts) != 1:
             raise ValueError(f"the agents' Adam step counts differ ({sorted(counts)}): they cannot step as one")
-        (count,) = counts
-        self.steps = [torch.tensor(count) for _ in keys]
+        self.steps = [states[0][i]["step"].clone() for i in range(len(keys))]
 
-    @staticmethod
-    def _states(optimizer: torch.optim.Adam, learner: Learner, keys: list[Key]) -> list[dict[str, Tensor]]:
+    def _states(self, optimizer: torch.optim.Adam, learner: Learner) -> list[dict[str, Tensor]]:
+        """`optimizer`'s state of each of `keys`, in their order."""
+        create_adam_state(optimizer)
         by_key = _parameters_by_key(learner)
-        states = []
-        for key in keys:
-            state = optimizer.state[by_key[key]]
-            if not state:
-                parameter = by_key[key]
-                state = {"step": torch.tensor(0.0), "exp_avg": torch.zeros_like(parameter),
-                         "exp_avg_sq": torch.zeros_like(parameter)}  # fmt: skip
-            states.append(state)
-        return states
+        return [optimizer.state[by_key[key]] for key in self.keys]
 
     def step(self, gradients: list[Tensor]) -> None:
+        group = self.group
+        beta1, beta2 = group["betas"]
         with torch.no_grad():
             adam(self.parameters, gradients, self.first_moments, self.second_moments, [], self.steps, foreach=None,
                  capturable=False, differentiable=False, fused=None, decoupled_weight_decay=False, amsgrad=False,
-                 beta1=0.9, beta2=0.999, lr=self.lr, weight_decay=0.0, eps=1e-8, maximize=False)  # fmt: skip
+                 beta1=beta1, beta2=beta2, lr=group["lr"], weight_decay=group["weight_decay"], eps=group["eps"],
+                 maximize=False)  # fmt: skip
 
     def copy_to(self, index: int, optimizer: torch.optim.Adam, learner: Learner) -> None:
         """Agent `index`'s moments and step count into `optimizer` (one of `learner`'s), which then saves and
         resumes as if it had taken the steps itself."""
-        by_key = _parameters_by_key(learner)
-        for key, first, second, count in zip(self.keys, self.first_moments, self.second_moments, self.steps,
-                                             strict=True):  # fmt: skip
-            parameter = by_key[key]
-            optimizer.state[parameter] = {"step": count.clone(), "exp_avg": first[index].clone(),
-                                          "exp_avg_sq": second[index].clone()}  # fmt: skip
+        states = self._states(optimizer, learner)
+        for state, first, second, count in zip(states, self.first_moments, self.second_moments, self.steps,
+                                               strict=True):  # fmt: skip
+            state["step"].copy_(count)
+            state["exp_avg"].copy_(first[index])
+            state["exp_avg_sq"].copy_(second[index])
 
 
 class StackedTD3:
@@ -106,9 +100,9 @@ class StackedTD3:
         terms = _loss_terms(template, make_critic_loss(algo, template), critic_loss_keys(algo), penalties)
         gradient = torch.func.grad(functional_objective(template, terms), has_aux=True)
         self._gradient = torch.func.vmap(gradient, in_dims=(0, 0, 0, None), randomness="different")
-        self._critic_adam = _StackedAdam(self.weights, self.critic_keys, optim.critic_lr,
+        self._critic_adam = _StackedAdam(self.weights, self.critic_keys,
                                          [learner.critic_optimizer for learner in learners], learners)  # fmt: skip
-        self._actor_adam = _StackedAdam(self.weights, self.actor_keys, optim.actor_lr,
+        self._actor_adam = _StackedAdam(self.weights, self.actor_keys,
                                         [learner.actor_optimizer for learner in learners], learners)  # fmt: skip
         # As Learner's compiled update: the modules keep their structure, so their guards are skipped.
         options = {"guard_filter_fn": torch.compiler.skip_guard_on_all_nn_modules_unsafe}
