@@ -16,6 +16,7 @@ from rip_torchrl.hil.protocol import (
     PROTOCOL_VERSION,
     Command,
     CommandMessage,
+    Excite,
     FrameDecoder,
     LinkCounters,
     Message,
@@ -25,6 +26,9 @@ from rip_torchrl.hil.protocol import (
 )
 
 DEFAULT_BAUDRATE = 115200
+# How long a command waits for each reply still owed to an earlier command (a keepalive PING sent without
+# waiting) before it takes that command as lost on the wire; replies come in order within milliseconds.
+EARLIER_REPLY_TIMEOUT = 1.0
 MessageT = TypeVar("MessageT")
 
 
@@ -47,13 +51,16 @@ def stop_on_sigterm() -> None:
 
 class SerialLink:
     """Frames over one pyserial port. Messages that arrive while waiting for another kind are kept in
-    `inbox` (telemetry, fault reports) rather than lost."""
+    `inbox` (telemetry, fault reports) rather than lost. The firmware answers every COMMAND and EXCITE with
+    one STATUS, in order; `replies_owed` counts those not yet handed to a caller, so that `command` returns
+    its own reply and not one still on its way for an earlier frame."""
 
     def __init__(self, port: serial.SerialBase) -> None:
         self.port = port
         self.decoder = FrameDecoder()
         self.inbox: deque[Message] = deque()
         self.frames_sent = 0
+        self.replies_owed = 0
 
     @classmethod
     def open(cls, url: str, baudrate: int = DEFAULT_BAUDRATE, connect_timeout: float = 0.0) -> SerialLink:
@@ -75,6 +82,8 @@ class SerialLink:
     def send(self, message: Message) -> None:
         self.write_raw(encode_frame(message))
         self.frames_sent += 1
+        if isinstance(message, CommandMessage | Excite):
+            self.replies_owed += 1
 
     def write_raw(self, data: bytes) -> None:
         self.port.write(data)
@@ -87,6 +96,14 @@ class SerialLink:
 
     def receive(self, timeout: float) -> Message | None:
         """The next message, or None after `timeout` s (wall clock, only a guard against a dead peer)."""
+        return self._handed_out(self._next_message(timeout))
+
+    def _handed_out(self, message: MessageT) -> MessageT:
+        if isinstance(message, Status):
+            self.replies_owed = max(0, self.replies_owed - 1)
+        return message
+
+    def _next_message(self, timeout: float) -> Message | None:
         give_up = time.monotonic() + timeout
         while not self.inbox:
             data = self.port.read(max(1, self.port.in_waiting))
@@ -105,10 +122,10 @@ class SerialLink:
                 for index, message in enumerate(self.inbox):
                     if isinstance(message, kind):
                         del self.inbox[index]
-                        return message
+                        return self._handed_out(message)
                 kept.extend(self.inbox)
                 self.inbox.clear()
-                message = self.receive(max(0.0, give_up - time.monotonic()))
+                message = self._next_message(max(0.0, give_up - time.monotonic()))
                 if message is None:
                     foreign = self.counters.foreign_version
                     if foreign is not None:
@@ -128,9 +145,16 @@ class SerialLink:
         return self.wait_for(Ready, timeout)
 
     def command(self, command: Command, argument: int = 0, timeout: float = 5.0) -> Status:
-        """Send a command and return the firmware's STATUS reply."""
+        """Send a command and return the firmware's STATUS reply to it (after the replies owed to earlier
+        frames; one that does not come within `EARLIER_REPLY_TIMEOUT` was lost on the wire)."""
         self.send(CommandMessage(int(command), argument))
-        return self.wait_for(Status, timeout)
+        status = self.wait_for(Status, timeout)
+        while self.replies_owed:
+            try:
+                status = self.wait_for(Status, EARLIER_REPLY_TIMEOUT)
+            except LinkError:
+                self.replies_owed = 0
+        return status
 
     def disarm(self) -> None:
         """DISARM on the way out (best effort: a link that is already gone is no error here)."""

@@ -23,7 +23,17 @@ from rip_torchrl.hil.loop import (
     seeded_conditions,
     trajectories,
 )
-from rip_torchrl.hil.protocol import Board, Command, Excitation, Excite, Fault, FaultReport, State
+from rip_torchrl.hil.protocol import (
+    Board,
+    Command,
+    CommandMessage,
+    Excitation,
+    Excite,
+    Fault,
+    FaultReport,
+    Mode,
+    State,
+)
 from rip_torchrl.hil.qemu import symbol_addresses
 from rip_torchrl.plant.dynamics import Coefficients, coefficients
 from rip_torchrl.plant.params import load_plant
@@ -137,6 +147,20 @@ def test_arm_past_its_limit_latches_fault_and_zero_volts(firmware, plant_env):
     assert status.state == State.IDLE and status.faults == 0
     assert firmware.link.command(Command.ARM).state == State.RUN
     firmware.link.command(Command.DISARM)
+
+
+def test_a_command_gets_its_own_reply_while_a_keepalive_reply_is_still_unread(firmware):
+    """A PING sent without waiting (the monitor's keepalive) is answered first: the next command's STATUS is
+    the one after it, or a DISARM on the way out would read the RUN state of the PING before it."""
+    link = firmware.link
+    before = Mode(link.command(Command.PING).mode)
+    other = Mode.LOCAL if before != Mode.LOCAL else Mode.HIL
+    link.send(CommandMessage(int(Command.PING), 0))
+    try:
+        assert Mode(link.command(Command.MODE, int(other)).mode) == other
+        assert Mode(link.command(Command.PING).mode) == other
+    finally:
+        assert Mode(link.command(Command.MODE, int(before)).mode) == before
 
 
 def test_silent_host_latches_link_loss(firmware, plant_env):
