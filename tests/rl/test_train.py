@@ -33,6 +33,9 @@ TINY = [
     "train.eval_episodes=2",
     "train.checkpoint_every_frames=128",
     "logger.log_every_frames=64",
+    # 200-step episodes: each evaluation (2 episodes) costs a fifth of the default 5 s, and nothing here
+    # depends on the episode's length
+    "env.episode_time=1.0",
     # the compiled update is checked against eager in test_update.py, the compiled env step in
     # tests/envs/test_rotary_pendulum_env.py; here they would only add compile time
     "train.compile_update=false",
