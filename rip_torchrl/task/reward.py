@@ -12,6 +12,12 @@ Options beyond the paper: `upright_arm_angle`, `upright_action` and `upright_act
 and a6 in proportion to the gate g(phi) = ((1 + cos phi) / 2)^4 (1 upright, 0.06 at pi/2, 0 hanging): costs
 that make a balance quiet and centred without taxing the swing-up's arm travel and full-voltage pumping.
 
+`precision_bonus` = b adds b exp(-(phi / s_phi)^2 - (theta / s_theta)^2), with s_phi =
+`precision_pendulum_angle` and s_theta = `precision_arm_angle` (rad): near upright the quadratic costs
+vanish (0.2 phi^2 is 1.6e-5 per step at phi = 0.009 rad, far below what a critic resolves), so a slow
+arm-pendulum oscillation of a few hundredths of a radian costs next to nothing; the bonus pays up to b per
+step for a still pendulum over a centred arm, and its slope is largest at about s / sqrt(2).
+
 `energy_shaping` = c adds c (Phi(s') - Phi(s)) with the
 potential Phi = -|E| of the pendulum's normalized energy E (`plant.dynamics.pendulum_energy`,
 0 at the upright energy, -2 hanging): potential-based shaping, whose sum over an episode
@@ -56,15 +62,22 @@ class RewardWeights:
     upright_arm_angle: float = 0.0  # added to a1 near upright, by the gate g(phi) (module docstring)
     upright_action: float = 0.0  # added to a5 near upright
     upright_action_change: float = 0.0  # added to a6 near upright
+    precision_bonus: float = 0.0  # b of the precision bonus (module docstring); 0 = none
+    precision_pendulum_angle: float = 0.02  # s_phi (rad)
+    precision_arm_angle: float = 0.1  # s_theta (rad)
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
             if not math.isfinite(value):
                 raise ValueError(f"reward.{name} = {value}: must be finite")
         costs = ("arm_angle", "pendulum_angle", "arm_velocity", "pendulum_velocity", "action", "action_change")
-        for name in (*costs, "energy_shaping", "upright_arm_angle", "upright_action", "upright_action_change"):
+        weights = ("energy_shaping", "upright_arm_angle", "upright_action", "upright_action_change", "precision_bonus")
+        for name in (*costs, *weights):
             if getattr(self, name) < 0:
                 raise ValueError(f"reward.{name} = {getattr(self, name)}: a weight must be >= 0")
+        for name in ("precision_pendulum_angle", "precision_arm_angle"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"reward.{name} = {getattr(self, name)}: a width must be > 0 (rad)")
 
 
 class SwingUpReward(nn.Module):
@@ -101,6 +114,9 @@ class SwingUpReward(nn.Module):
         )
         inside = (theta.abs() <= w.baseline_arm_angle) & (dtheta.abs() <= w.baseline_arm_velocity)
         reward = w.baseline * inside.to(cost.dtype) - cost + w.termination * terminated.to(cost.dtype)
+        if w.precision_bonus:
+            closeness = (phi / w.precision_pendulum_angle) ** 2 + (theta / w.precision_arm_angle) ** 2
+            reward = reward + w.precision_bonus * torch.exp(-closeness)
         if w.energy_shaping:
             if previous_state is None or k is None:
                 raise ValueError("reward.energy_shaping needs the previous state and the plant's coefficients")

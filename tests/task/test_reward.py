@@ -115,3 +115,21 @@ def test_the_upright_costs_grow_with_the_gate_from_nothing_hanging_to_all_uprigh
     arm, action, change = 0.1 + 0.4 * gate, 0.01 + 0.04 * gate, 0.01 + 0.09 * gate
     expected = 1.0 - (arm * 0.25 + 0.2 * wrap_angle(torch.tensor(phi)).item() ** 2 + action * 0.25 + change * 0.49)
     assert _reward(0.5, phi, 0.0, 0.0, 0.5, -0.2, weights=GATED) == pytest.approx(expected)
+
+
+def test_the_precision_bonus_pays_its_weight_for_a_still_pendulum_over_a_centred_arm():
+    weights = RewardWeights(0, 0, 0, 0, 0, 0, baseline=0.0, precision_bonus=0.5, precision_pendulum_angle=0.02,
+                            precision_arm_angle=0.1)  # fmt: skip
+    assert _reward(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, weights) == pytest.approx(0.5)
+    assert _reward(0.0, 2 * math.pi, 0.0, 0.0, 0.0, 0.0, weights) == pytest.approx(0.5)  # phi wrapped
+    # Half of it where (phi / s_phi)^2 + (theta / s_theta)^2 = ln 2, whichever angle is off.
+    half = math.sqrt(math.log(2.0))
+    assert _reward(0.0, 0.02 * half, 0.0, 0.0, 0.0, 0.0, weights) == pytest.approx(0.25)
+    assert _reward(-0.1 * half, 0.0, 0.0, 0.0, 0.0, 0.0, weights) == pytest.approx(0.25)
+    assert _reward(0.0, math.pi, 0.0, 0.0, 0.0, 0.0, weights) == pytest.approx(0.0, abs=1e-12)  # hanging
+
+
+@pytest.mark.parametrize("name", ["precision_pendulum_angle", "precision_arm_angle"])
+def test_a_precision_width_of_zero_is_a_clear_error(name):
+    with pytest.raises(ValueError, match=f"reward.{name} = 0.0: a width must be > 0"):
+        RewardWeights(0, 0, 0, 0, 0, 0, **{name: 0.0})
