@@ -19,15 +19,21 @@ $(STAMP): pyproject.toml
 train: $(STAMP)
 	$(BIN)/rip-train
 
-# The shipped reference policy (INTERFACES.md): TD3 on the default config (plant=seed_rip) with seed 1,
-# trained into export/reference/training_run (its config, logs and actors are shipped, last.pt is not),
-# exported to export/reference/ (ONNX, int8, C, manifest with parity and closed-loop checks), then
+# The shipped reference policy (INTERFACES.md): TD3 on the default config (plant=seed_rip), seed 0 (or seeds
+# 0..K-1 in one process with REFERENCE_SEEDS=K), trained into export/reference/training_run (its config, logs
+# and actors are shipped, last.pt is not); the actor to ship chosen among every seed's best.pt, final actor and their
+# weight average on resets no training evaluated (benchmarks/select_reference.py, docs/evaluation.md); that
+# actor exported to export/reference/ (ONNX, int8, C, manifest with parity and closed-loop checks), then
 # evaluated by rip-eval under each condition of the goals (the README's table) and flown through the int8
 # firmware in QEMU on the realistic model. env.compile_dynamics only makes the env step faster.
 REFERENCE_RUN := export/reference/training_run
+REFERENCE_SEEDS := 1
 reference: $(STAMP) toolchain
-	$(BIN)/rip-train seed=0 env.compile_dynamics=true hydra.run.dir=$(REFERENCE_RUN)
-	$(BIN)/rip-export checkpoint=$(REFERENCE_RUN) out=export/reference
+	$(BIN)/rip-train seed=0 env.compile_dynamics=true train.vectorized_seeds=$(REFERENCE_SEEDS) \
+		hydra.run.dir=$(REFERENCE_RUN)
+	$(BIN)/python benchmarks/select_reference.py $(REFERENCE_RUN)
+	$(BIN)/rip-export checkpoint=$$($(BIN)/python benchmarks/select_reference.py $(REFERENCE_RUN) --selected) \
+		out=export/reference
 	$(BIN)/rip-eval policy=onnx path=export/reference/actor.onnx hydra.run.dir=export/reference/eval/onnx
 	$(BIN)/rip-eval policy=c path=export/reference/rip_policy_q8.c plots.animation=false \
 		hydra.run.dir=export/reference/eval/c_q8

@@ -103,6 +103,8 @@ algo:
   - 0.3
   - 0.0
   critic_privileged: true
+  critic_hidden_sizes: []
+  anchor_weight: 0.0
 collector:
   num_envs: 16
   frames_per_batch: 64
@@ -119,6 +121,7 @@ collector:
   upright_start_pendulum_velocity:
   - -4.0
   - 4.0
+  edge_weighted_randomization: false
 replay_buffer:
   capacity: 1000000
   batch_size: 128
@@ -146,3 +149,4 @@ train:
   threads: 1
   compile_update: true
   actor_hold_frames: 0
+  vectorized_seeds: 1
