@@ -257,10 +257,12 @@ def test_rip_eval_of_a_firmware_recording_gives_the_metrics_of_the_run_it_record
     measured[..., :2] = sensors.measure_angles(states[..., :2], torch.Generator())
     reference = aggregate(episode_metrics(measured, torch.from_numpy(simulated["voltages"][:, :699]), 0.005))
     assert summary["success"]["rate"] == reference["success"]["rate"] == 1.0
+    # The recording holds the angles as the firmware computes them, in float32 (a few ulps: 1e-6 relative).
     for name, values in reference.items():
         for statistic, value in values.items():
             recorded = summary[name][statistic]
-            assert (math.isnan(value) and math.isnan(recorded)) or abs(recorded - value) <= 1e-6, (name, statistic)
+            same = math.isclose(recorded, value, rel_tol=1e-6, abs_tol=1e-6)
+            assert (math.isnan(value) and math.isnan(recorded)) or same, (name, statistic, recorded, value)
 
 
 @pytest.mark.parametrize("arguments", [["--port", "/dev/no_such_port"], ["/dev/no_such_port"]])
