@@ -13,14 +13,9 @@ import argparse
 import math
 from pathlib import Path
 
-import torch
 from report import replace_block
 
-from rip_torchrl.envs.factory import make_env
-from rip_torchrl.evaluation.cli import EvalConfig, compose_eval_config
-from rip_torchrl.evaluation.metrics import aggregate
-from rip_torchrl.evaluation.policies import load_policy
-from rip_torchrl.evaluation.rollout import run_episodes
+from rip_torchrl.evaluation.cli import summarize
 
 CONDITIONS: dict[str, list[str]] = {
     "ideal sensors, nominal plant": ["env=default"],
@@ -42,14 +37,7 @@ COLUMNS = (
 
 def condition_summary(policy: str, path: str, episodes: int, overrides: list[str], plant: str = "seed_rip") -> dict:
     """rip-eval's aggregates for one condition (no plots, nothing written)."""
-    cfg = compose_eval_config(
-        [f"policy={policy}", f"path={path}", f"episodes={episodes}", f"plant={plant}", *overrides]
-    )
-    settings = EvalConfig.from_config(cfg)
-    torch.set_num_threads(settings.threads)
-    env = make_env(cfg, batch_size=[episodes], seed=settings.seed)
-    trajectories = run_episodes(env, load_policy(settings.policy, settings.path, env), settings.seed)
-    return aggregate(trajectories.metrics(settings.arm_travel))
+    return summarize([f"policy={policy}", f"path={path}", f"episodes={episodes}", f"plant={plant}", *overrides])
 
 
 def _cell(summary: dict, key, template: str) -> str:

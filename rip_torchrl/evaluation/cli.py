@@ -85,6 +85,17 @@ def median_episode(swing_up_time: torch.Tensor) -> int:
     return int(order[(order.numel() - 1) // 2])
 
 
+def summarize(overrides: Sequence[str]) -> dict[str, dict[str, float]]:
+    """rip-eval's aggregates for `overrides` (policy, path, episodes, seed, env, ...), with nothing written:
+    the one evaluation the benchmarks and the shipped actor's selection run per condition."""
+    cfg = compose_eval_config(overrides)
+    settings = EvalConfig.from_config(cfg)
+    torch.set_num_threads(settings.threads)
+    env = make_env(cfg, batch_size=[settings.episodes], seed=settings.seed)
+    trajectories = run_episodes(env, load_policy(settings.policy, settings.path, env), settings.seed)
+    return aggregate(trajectories.metrics(settings.arm_travel))
+
+
 def evaluate(cfg: DictConfig, out_dir: Path) -> dict:
     """The Table III evaluation (or the robustness sweep if `cfg.sweep` is set); returns the aggregates."""
     settings = EvalConfig.from_config(cfg)

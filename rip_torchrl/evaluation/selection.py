@@ -26,12 +26,9 @@ from pathlib import Path
 
 import torch
 
-from rip_torchrl.envs.factory import make_env
-from rip_torchrl.evaluation.cli import EvalConfig, compose_eval_config
+from rip_torchrl.evaluation.cli import summarize
 from rip_torchrl.evaluation.files import atomic_path, write_json
-from rip_torchrl.evaluation.metrics import aggregate
-from rip_torchrl.evaluation.policies import PolicyError, load_policy
-from rip_torchrl.evaluation.rollout import run_episodes
+from rip_torchrl.evaluation.policies import PolicyError
 from rip_torchrl.rl import checkpoint
 
 SELECTION_FILE = "selection.json"
@@ -94,13 +91,8 @@ def candidates(run_dir: Path) -> list[Path]:
 
 def success_rate(path: Path, overrides: Sequence[str], episodes: int, seed: int, plant: str) -> float:
     """rip-eval's success rate of checkpoint `path` on `episodes` resets of `overrides` drawn with `seed`."""
-    cfg = compose_eval_config(
-        ["policy=checkpoint", f"path={path}", f"episodes={episodes}", f"seed={seed}", f"plant={plant}", *overrides]
-    )
-    settings = EvalConfig.from_config(cfg)
-    env = make_env(cfg, batch_size=[episodes], seed=settings.seed)
-    trajectories = run_episodes(env, load_policy("checkpoint", path, env), settings.seed)
-    return aggregate(trajectories.metrics(settings.arm_travel))["success"]["rate"]
+    run = ["policy=checkpoint", f"path={path}", f"episodes={episodes}", f"seed={seed}", f"plant={plant}", *overrides]
+    return summarize(run)["success"]["rate"]
 
 
 def judge(path: Path, episodes: int, seed: int, plant: str) -> Judged:
