@@ -153,6 +153,31 @@ def evaluate(env: TransformedEnv, actor, seed: int) -> tuple[float, float]:
     return trajectories.returns.mean().item(), success.float().mean().item()
 
 
+class StackedAveragedActors:
+    """The stacked agents' averaged actors as one `Policy` on an env of K equal blocks of rows, agent k acting
+    on block k."""
+
+    name = "the stacked averaged actors"
+
+    def __init__(self, stacked: StackedTD3) -> None:
+        self.stacked = stacked
+
+    def __call__(self, tensordict: TensorDictBase) -> Tensor:
+        observation = tensordict["observation"]
+        blocks = observation.reshape(self.stacked.agents, -1, observation.shape[-1])
+        return self.stacked.averaged_actions(blocks).reshape(-1, 1)
+
+
+def evaluate_stacked(env: TransformedEnv, stacked: StackedTD3, seeds: list[int]) -> list[tuple[float, float]]:
+    """`evaluate` of each stacked agent, all in one rollout: `env` has K blocks of a run's evaluation
+    episodes, agent k's block drawing the resets `evaluate(..., seed=seeds[k])` would. Per agent (mean return,
+    success rate), the same figures as its own evaluation (tests/rl/test_train.py)."""
+    trajectories = run_episodes(env, StackedAveragedActors(stacked), seeds)
+    success = trajectories.metrics(env.base_env.plant.arm.limit)["success"].float().reshape(stacked.agents, -1)
+    returns = trajectories.returns.reshape(stacked.agents, -1)
+    return list(zip(returns.mean(-1).tolist(), success.mean(-1).tolist(), strict=True))
+
+
 def next_multiple(frames: int, every: int) -> int:
     """The first multiple of `every` after `frames`."""
     return (frames // every + 1) * every
@@ -267,11 +292,12 @@ class SeedRun:
     buffer, the counters, the schedule, the logger. A single-seed run is one; `train.vectorized_seeds` runs
     several side by side, their learners stepped as one stack."""
 
-    def __init__(self, cfg: DictConfig, run_dir: Path, settings: Settings, eval_env: TransformedEnv,
+    def __init__(self, cfg: DictConfig, run_dir: Path, settings: Settings, eval_env: TransformedEnv | None,
                  initial: fine_tune.InitialAgent | None = None, label: str = "",
                  resume_dir: Path | None = None) -> None:  # fmt: skip
-        """`label` prefixes its log lines; `resume_dir` (default `run_dir`) is what an interrupted run's message
-        tells the user to resume."""
+        """`eval_env` evaluates the run (None: its caller evaluates it, `after_learning(evaluated=...)`); `label`
+        prefixes its log lines; `resume_dir` (default `run_dir`) is what an interrupted run's message tells the
+        user to resume."""
         self.cfg, self.run_dir, self.settings, self.eval_env, self.label = cfg, run_dir, settings, eval_env, label
         self.resume_dir = resume_dir or run_dir
         torch.manual_seed(cfg.seed)
@@ -323,13 +349,23 @@ class SeedRun:
         batch_size = self.settings.replay_buffer.batch_size
         return self.buffer.sample(updates * batch_size).reshape(updates, batch_size)
 
-    def after_learning(self, batch: TensorDictBase, interrupted: bool) -> str:
-        """Evaluate the averaged actor when due, log, checkpoint; why the run stops ("" to go on)."""
+    @property
+    def evaluation_seed(self) -> int:
+        """The seed of the evaluation's resets: the same ones at every evaluation of the run."""
+        return self.cfg.seed + 10_000
+
+    def evaluation_due(self) -> bool:
+        return self.schedule.next["eval"] <= self.progress.frames
+
+    def after_learning(self, batch: TensorDictBase, interrupted: bool,
+                       evaluated: tuple[float, float] | None = None) -> str:  # fmt: skip
+        """Evaluate the averaged actor when due (or take its (return, success rate), `evaluated`, from a
+        stacked evaluation), log, checkpoint; why the run stops ("" to go on)."""
         progress, learner, run_dir = self.progress, self.learner, self.run_dir
         self.meter.tick()
         if self.schedule.due("eval", progress.frames):
             actor = learner.averaged_actor.module
-            eval_return, success_rate = evaluate(self.eval_env, actor, seed=self.cfg.seed + 10_000)
+            eval_return, success_rate = evaluated or evaluate(self.eval_env, actor, seed=self.evaluation_seed)
             progress.record_success(success_rate)
             self.meter.log_evaluation(self.logger, eval_return)
             log.info(
@@ -387,21 +423,20 @@ def _train_vectorized_seeds(cfg: DictConfig, run_dir: Path, settings: Settings) 
     """`train.vectorized_seeds = K`: seeds seed .. seed + K - 1 side by side, each a `SeedRun` in
     `<run dir>/seed_<n>/` (its own env, buffer, exploration, evaluation, checkpoints, logs and config: a run
     directory that rip-eval, rip-export and `resume=` take as any other), their learners stepped as one
-    `StackedTD3`. Each seed draws its initial networks, collection and mini-batches from its own RNG stream,
+    `StackedTD3` and their evaluations run as one rollout (`evaluate_stacked`: each seed on its own resets). Each seed draws its initial networks, collection and mini-batches from its own RNG stream,
     seeded as a single run's; the stacked update (the target policy's noise) draws from one stream of its
     own. A seed that stops keeps its slot in the stack; its results are no longer read.
 
     The top `summary.json` holds each seed's."""
     seeds = list(range(cfg.seed, cfg.seed + settings.train.vectorized_seeds))
     single = replace(settings, train=replace(settings.train, vectorized_seeds=1))
-    eval_env = make_env(cfg, batch_size=(settings.train.eval_episodes,))  # seeded per evaluation: shared
     runs, streams = [], []
     for seed in seeds:
         seed_dir = run_dir / SEED_DIR.format(seed)
         seed_cfg = seed_run_config(cfg, seed, seed_dir)
         if not cfg.resume:
             write_seed_run_directory(run_dir, seed_dir, seed_cfg)
-        run = SeedRun(seed_cfg, seed_dir, single, eval_env, label=f"seed {seed}: ", resume_dir=run_dir)
+        run = SeedRun(seed_cfg, seed_dir, single, None, label=f"seed {seed}: ", resume_dir=run_dir)
         # A resumed seed whose run had stopped on its criterion (or has no frames left) stays as it was.
         if cfg.resume and stop_reason(single, run.progress, False, run_dir):
             run.close()
@@ -417,6 +452,8 @@ def _train_vectorized_seeds(cfg: DictConfig, run_dir: Path, settings: Settings) 
                                 f"({sorted(frames)}: killed while checkpointing); resume each seed alone, "
                                 f"e.g. resume={behind.run_dir}")  # fmt: skip
     stacked = StackedTD3([run.learner for run in runs], settings.train.compile_update)
+    # Every seed's evaluation in one rollout: block k of its rows are run k's episodes.
+    stacked_eval_env = make_env(cfg, batch_size=(len(runs) * settings.train.eval_episodes,))
     torch.manual_seed(cfg.seed + 1_000_000 + frames.pop())  # the stacked update's stream
     updates = runs[0].progress.updates
     stopped: dict[int, str] = {}
@@ -440,10 +477,14 @@ def _train_vectorized_seeds(cfg: DictConfig, run_dir: Path, settings: Settings) 
                     stacked.copy_to(k, runs[k].learner)
                     runs[k].progress.updates = updates
                     runs[k].losses.update({name: value[k] for name, value in logged.items()})
+            evaluated = [None] * len(runs)
+            going_on = next(k for k in range(len(runs)) if k not in stopped)
+            if runs[going_on].evaluation_due():  # the seeds going on have the same frames and schedule
+                evaluated = evaluate_stacked(stacked_eval_env, stacked, [run.evaluation_seed for run in runs])
             for k, (run, stream) in enumerate(zip(runs, streams, strict=True)):
                 if k not in stopped:
                     with stream:
-                        reason = run.after_learning(batches[k], interrupted.raised)
+                        reason = run.after_learning(batches[k], interrupted.raised, evaluated[k])
                         if reason:
                             stopped[k] = reason
                             run.finish(reason)

@@ -28,7 +28,8 @@ the arm leaves its hardware travel +-arm.limit.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import TypeVar
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -43,6 +44,7 @@ from rip_torchrl.task.randomization import DomainRandomization
 from rip_torchrl.task.reset import ResetDistribution
 from rip_torchrl.task.reward import RewardWeights, SwingUpReward
 
+Drawn = TypeVar("Drawn", torch.Tensor, tuple[torch.Tensor, ...])  # what `_blockwise` concatenates
 MEASURED_KEYS = ("arm_angle", "pendulum_angle", "arm_velocity", "pendulum_velocity")
 PRIVILEGED_DIM = 7 + len(PHYSICAL_KEYS) + 1
 
@@ -119,7 +121,8 @@ class RotaryPendulumEnv(EnvBase):
         self._coefficients = self._lump(self._nominal_physical.expand(*self.batch_size, -1))
         self._parameter_offsets = torch.zeros(*self.batch_size, len(PHYSICAL_KEYS), dtype=dtype)
         self._latency = torch.full(tuple(self.batch_size), self.latency_substeps[0], dtype=torch.int64)
-        self._generator = torch.Generator()
+        # One generator for the whole batch, or one per block of rows (`seed_blocks`).
+        self._generators = [torch.Generator()]
         self.compile_dynamics = compile_dynamics
         # One fused kernel for plant, termination and reward: the env step's
         # eager overhead is otherwise several times the RK4 work at small batch.
@@ -176,7 +179,35 @@ class RotaryPendulumEnv(EnvBase):
         )
 
     def _set_seed(self, seed: int | None) -> None:
-        self._generator.manual_seed(int(seed) if seed is not None else torch.seed())
+        self._generators = [torch.Generator().manual_seed(int(seed) if seed is not None else torch.seed())]
+
+    def seed_blocks(self, seeds: Sequence[int]) -> None:
+        """Seed the batch as `len(seeds)` equal blocks of consecutive rows, block b drawing all its randomness
+        (resets, parameters, latency, sensor noise) from a generator of its own seeded `seeds[b]`, in the order an
+        env of the block's size seeded `seeds[b]` draws it: each block runs as that env would. One batched env
+        then evaluates several seeds' resets in one rollout (`train.vectorized_seeds`)."""
+        rows = self.batch_size.numel()
+        if len(self.batch_size) != 1 or not seeds or rows % len(seeds):
+            raise ValueError(f"seed_blocks: {len(seeds)} seeds do not split batch_size {tuple(self.batch_size)} "
+                             f"into equal blocks of rows")  # fmt: skip
+        self._generators = [torch.Generator().manual_seed(int(seed)) for seed in seeds]
+
+    def _blockwise(self, draw: Callable[[int, int, torch.Generator], Drawn], mask: torch.Tensor | None) -> Drawn:
+        """`draw(start, count, generator)` over the rows being drawn (the `mask` rows, every row if None), each
+        generator block drawing its own rows from its own generator; `start` is the block's first row among
+        them. The parts are concatenated in row order."""
+        rows = self.batch_size.numel() if mask is None else int(mask.sum())
+        if len(self._generators) == 1:
+            return draw(0, rows, self._generators[0])
+        blocks = len(self._generators)
+        counts = [rows // blocks] * blocks if mask is None else mask.reshape(blocks, -1).sum(-1).tolist()
+        parts, start = [], 0
+        for count, generator in zip(counts, self._generators, strict=True):
+            parts.append(draw(start, count, generator))
+            start += count
+        if isinstance(parts[0], tuple):
+            return tuple(torch.cat(drawn) for drawn in zip(*parts, strict=True))
+        return torch.cat(parts)
 
     def _lump(self, physical: torch.Tensor) -> Coefficients:
         return Coefficients(*(value.to(self.state_dtype) for value in coefficients_from_physical(physical)))
@@ -198,19 +229,24 @@ class RotaryPendulumEnv(EnvBase):
             if mask.all():
                 mask = None
         count = shape.numel() if mask is None else int(mask.sum())
-        fresh_state, from_curriculum = self.reset_distribution.sample(
-            torch.Size([count]), self._generator, self.state_dtype
+        fresh_state, from_curriculum = self._blockwise(
+            lambda _, rows, generator: self.reset_distribution.sample(torch.Size([rows]), generator, self.state_dtype),
+            mask,
         )
         if self.randomization.enabled:
-            physical = self.randomization.sample(self._nominal_physical, torch.Size([count]), self._generator)
+            nominal = self._nominal_physical
+            physical = self._blockwise(
+                lambda _, rows, generator: self.randomization.sample(nominal, torch.Size([rows]), generator), mask
+            )
             self._reset_coefficients(physical, mask)
             offsets = (physical / self._nominal_physical - 1.0).to(self.state_dtype)
             self._parameter_offsets = self._merged(self._parameter_offsets, offsets, mask)
         low, high = self.latency_substeps
         if high > low:
-            latency = torch.randint(low, high + 1, (count,), generator=self._generator)
+            latency = self._blockwise(lambda _, rows, generator: torch.randint(low, high + 1, (rows,),
+                                                                               generator=generator), mask)  # fmt: skip
             self._latency = self._merged(self._latency, latency, mask)
-        fresh = TensorDict(self._initial_outputs(fresh_state), batch_size=[count])
+        fresh = TensorDict(self._initial_outputs(fresh_state, mask), batch_size=[count])
         fresh["privileged"] = self._privileged(fresh_state, mask)
         fresh["curriculum_start"] = from_curriculum.reshape(count, 1)
         if mask is None:
@@ -249,8 +285,8 @@ class RotaryPendulumEnv(EnvBase):
         true_state = (theta.sin(), theta.cos(), dtheta, phi.sin(), phi.cos(), dphi, current)
         return torch.cat((*true_state, offsets, latency), dim=-1)
 
-    def _initial_outputs(self, state: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Outputs at reset for a flat batch of initial states [n, 5]."""
+    def _initial_outputs(self, state: torch.Tensor, mask: torch.Tensor | None) -> dict[str, torch.Tensor]:
+        """Outputs at reset for a flat batch of initial states [n, 5] of the rows `mask` (every row if None)."""
         n, dtype = state.shape[0], self.state_dtype
         zeros = torch.zeros(n, 1, dtype=dtype)
         outputs = {
@@ -262,7 +298,7 @@ class RotaryPendulumEnv(EnvBase):
         if self.sensors.ideal:
             angles, velocities = state[:, 0:2], state[:, 2:4]
         else:
-            angles = self.sensors.measure_angles(state[:, 0:2], self._generator)
+            angles = self._measured_angles(state[:, 0:2], mask)
             velocities = torch.zeros_like(angles)
             outputs["sensor_angles"] = angles
             outputs["sensor_velocities"] = velocities
@@ -272,6 +308,14 @@ class RotaryPendulumEnv(EnvBase):
         if self.has_latency:
             outputs["applied_action"] = zeros
         return outputs
+
+    def _measured_angles(self, angles: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        """The encoders' reading of true angles [rows, 2] (the `mask` rows, every row if None)."""
+        if len(self._generators) == 1:  # also a batch of any shape
+            return self.sensors.measure_angles(angles, self._generators[0])
+        return self._blockwise(
+            lambda start, rows, generator: self.sensors.measure_angles(angles[start : start + rows], generator), mask
+        )
 
     @staticmethod
     def _measured(angles: torch.Tensor, velocities: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -337,7 +381,7 @@ class RotaryPendulumEnv(EnvBase):
         if self.sensors.ideal:
             angles, velocities = next_state[..., 0:2], next_state[..., 2:4]
         else:
-            angles = self.sensors.measure_angles(next_state[..., 0:2], self._generator)
+            angles = self._measured_angles(next_state[..., 0:2], None)
             velocities = self.sensors.estimate_velocities(
                 angles, tensordict["sensor_angles"], tensordict["sensor_velocities"], self.period
             )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
@@ -53,8 +54,10 @@ class Trajectories:
         )
 
 
-def run_episodes(env: TransformedEnv, policy: Policy, seed: int) -> Trajectories:
-    """One episode per env row from the resets drawn with `seed`, `policy` acting each step."""
+def run_episodes(env: TransformedEnv, policy: Policy, seed: int | Sequence[int]) -> Trajectories:
+    """One episode per env row from the resets drawn with `seed`, `policy` acting each step. With a sequence of
+    seeds the rows are as many equal blocks, block b drawn as an env of its size seeded `seed[b]` would
+    (`RotaryPendulumEnv.seed_blocks`)."""
 
     def act(tensordict: TensorDictBase) -> TensorDictBase:
         action = policy(tensordict).to(env.action_spec.dtype)
@@ -66,7 +69,10 @@ def run_episodes(env: TransformedEnv, policy: Policy, seed: int) -> Trajectories
         tensordict["action"] = action
         return tensordict
 
-    env.set_seed(seed)
+    if isinstance(seed, int):
+        env.set_seed(seed)
+    else:
+        env.base_env.seed_blocks(seed)
     base = env.base_env
     with torch.no_grad():
         rollout = env.rollout(base.max_steps, act, break_when_any_done=False)

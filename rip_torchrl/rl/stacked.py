@@ -104,6 +104,8 @@ class StackedTD3:
                                          [learner.critic_optimizer for learner in learners], learners)  # fmt: skip
         self._actor_adam = _StackedAdam(self.weights, self.actor_keys,
                                         [learner.actor_optimizer for learner in learners], learners)  # fmt: skip
+        self._average_template = copy.deepcopy(first.averaged_actor.module)  # the averaged actors' structure
+        self._averaged_actions = torch.vmap(self._averaged_action)
         # As Learner's compiled update: the modules keep their structure, so their guards are skipped.
         options = {"guard_filter_fn": torch.compiler.skip_guard_on_all_nn_modules_unsafe}
         self._step_fn = torch.compile(self._step, options=options) if compile_update else self._step
@@ -126,6 +128,17 @@ class StackedTD3:
                 for key, average in self.averaged.items(True, True):
                     average.lerp_(self.weights["actor_network_params"].get(key), self.average_tau)
         return logged
+
+    def _averaged_action(self, weights: TensorDictBase, observation: Tensor) -> Tensor:
+        with weights.to_module(self._average_template):
+            inputs = TensorDict({"observation": observation}, batch_size=observation.shape[:-1])
+            return self._average_template(inputs)["action"]
+
+    @torch.no_grad()
+    def averaged_actions(self, observation: Tensor) -> Tensor:
+        """Every agent's averaged actor (the one a run evaluates and saves), agent k on `observation[k]`:
+        [K, n, observation] -> actions [K, n, 1]."""
+        return self._averaged_actions(self.averaged, observation)
 
     def update(self, samples: TensorDictBase, update_index: int) -> dict[str, Tensor]:
         """Gradient step `update_index` (from 1) of every agent, agent k on `samples[k]`; the logged loss

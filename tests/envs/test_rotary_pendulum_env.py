@@ -107,6 +107,41 @@ def test_partial_reset_changes_only_masked_rows(overrides):
             torch.testing.assert_close(new[~rows], old[~rows], rtol=0, atol=0)
 
 
+def _blocked_rollout(env, actions, reset_rows):
+    """States, observations and privileged inputs of `env` driven by `actions` [steps, rows], with a partial
+    reset of `reset_rows` ([rows] bool) halfway (none if no row is set)."""
+    td, records = env.reset(), []
+    for step, action in enumerate(actions):
+        if step == len(actions) // 2 and reset_rows.any():
+            td["_reset"] = reset_rows.unsqueeze(-1)
+            td = env.reset(td)
+        td["action"] = action.unsqueeze(-1)
+        td = env.step(td)["next"]
+        records.append(torch.cat((td["state"], td["observation"], td["privileged"]), -1))
+    return torch.stack(records)
+
+
+def test_seeded_blocks_run_as_separate_envs_each_with_its_seed():
+    """One env of 6 rows seeded as blocks (11, 12) is, block by block and bit for bit, an env of 3 rows seeded
+    11 and one seeded 12: resets, parameters, latency, sensor noise, and a partial reset that only touches the
+    first block."""
+    generator = torch.Generator().manual_seed(0)
+    actions = torch.rand(40, 3, generator=generator) * 2 - 1
+    reset_rows = torch.tensor([True, False, True])
+    blocked = _env(SIM2REAL, (6,))
+    blocked.base_env.seed_blocks([11, 12])
+    together = _blocked_rollout(blocked, actions.repeat(1, 2), torch.cat((reset_rows, torch.zeros(3, dtype=bool))))
+    first = _blocked_rollout(_env(SIM2REAL, (3,), seed=11), actions, reset_rows)
+    second = _blocked_rollout(_env(SIM2REAL, (3,), seed=12), actions, torch.zeros(3, dtype=bool))
+    torch.testing.assert_close(together, torch.cat((first, second), 1), rtol=0, atol=0)
+    assert not torch.equal(first, second)
+
+
+def test_seed_blocks_that_do_not_split_the_batch_are_a_clear_error():
+    with pytest.raises(ValueError, match=r"seed_blocks: 4 seeds do not split batch_size \(6,\) into equal blocks"):
+        _env(SIM2REAL, (6,)).base_env.seed_blocks([1, 2, 3, 4])
+
+
 def test_episode_truncates_after_tf_and_termination_is_distinct():
     env = _env(["env.reset.arm_angle=[0,0]", "env.reset.pendulum_angle=[3.14159265,3.14159265]"], (2,))
     rollout = env.rollout(2000, policy=lambda td: td.set("action", torch.zeros(2, 1)), break_when_any_done=True)

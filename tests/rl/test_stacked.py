@@ -10,10 +10,11 @@ import torch
 from tensordict import TensorDict
 
 from rip_torchrl.config import compose_config
+from rip_torchrl.envs.factory import make_env
 from rip_torchrl.rl.learner import make_learner
 from rip_torchrl.rl.settings import Settings
 from rip_torchrl.rl.stacked import StackedTD3, matches_learners
-from rip_torchrl.train import make_training_env, transition_keys
+from rip_torchrl.train import evaluate, evaluate_stacked, make_training_env, transition_keys
 
 # Without noise draws (a vmap draws them per agent, a learner from the global stream) the maths is the same.
 NOISELESS = ["algo.policy_noise=0.0", "algo.smoothness_spatial_weight=0.0", "algo.smoothness_temporal_weight=0.1"]
@@ -66,3 +67,22 @@ def test_only_td3_agents_without_an_anchor_stack():
     learners, _ = _learners(1, "algo=ddpg")
     with pytest.raises(ValueError, match=r"algo\.name = ddpg: stacked agents are TD3 agents without an anchor"):
         StackedTD3(learners)
+
+
+def test_one_stacked_evaluation_gives_each_agent_its_own_evaluation():
+    """Every agent's averaged actor on its own seed's resets in one rollout of K blocks: per agent the return
+    and success rate `evaluate` gives that agent's learner alone (float rounding of a vmapped matmul aside)."""
+    learners, stacks = _learners(3)
+    stacked = StackedTD3(learners, compile_update=False)
+    for index, stack in enumerate(stacks[:2], start=1):
+        stacked.update(stack, index)
+    for agent, learner in enumerate(learners):
+        stacked.copy_to(agent, learner)
+    cfg = compose_config(["env=sim2real", "env.sensors.angle_noise_std=0.001", "env.episode_time=1.0"])
+    seeds = [10_003, 10_004, 10_005]
+    together = evaluate_stacked(make_env(cfg, batch_size=(3 * 4,)), stacked, seeds)
+    alone = [evaluate(make_env(cfg, batch_size=(4,)), learner.averaged_actor.module, seed)
+             for learner, seed in zip(learners, seeds, strict=True)]  # fmt: skip
+    assert len({round(eval_return, 3) for eval_return, _ in alone}) == 3  # a mix-up of agents or seeds would show
+    for (ours, our_success), (theirs, their_success) in zip(together, alone, strict=True):
+        assert ours == pytest.approx(theirs, rel=1e-5) and our_success == their_success
