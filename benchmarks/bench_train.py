@@ -11,6 +11,8 @@ update:     rip-train's gradient step (`Learner.update`, compiled) against the m
             update of `plain_td3.py` (the floor for these networks), alternated in one process.
 stacked:    the update of --agents TD3 agents stacked into one vmapped graph (`rip_torchrl/rl/stacked.py`,
             checked against as many separate learners first) against one agent's `Learner.update`, alternated.
+evaluation: the evaluation of --agents stacked agents as one rollout (`train.evaluate_stacked`, each agent on
+            its own seed's resets) against the same agents' separate `train.evaluate`, alternated.
 seeds:      `rip-train train.vectorized_seeds=--agents` (seeds 0.. in one process) beside the same seeds run
             one by one (`rip-train seed=N`), each process one thread on its own core: the wall time until
             every stacked seed had its first 100 % evaluation against a single seed's, and the per-seed
@@ -334,6 +336,49 @@ def update_floor(args: argparse.Namespace) -> list[str]:
     return rows
 
 
+def update_flops(stacked, stack) -> tuple[float, float]:
+    """The arithmetic of one stacked update without and with the actor's step (policy delay), in FLOP: the
+    matrix products torch's own FLOP formulas count (`torch.utils.flop_counter`), run eagerly."""
+    from torch.utils._python_dispatch import TorchDispatchMode
+    from torch.utils._pytree import tree_map
+    from torch.utils.flop_counter import flop_registry
+
+    def shape(value):
+        return value.shape if isinstance(value, torch.Tensor) else value
+
+    class Counter(TorchDispatchMode):
+        # FlopCounterMode itself also tracks modules, which fails on TensorDict parameters
+        total = 0
+
+        def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+            out = func(*args, **(kwargs or {}))
+            formula = flop_registry.get(func._overloadpacket)
+            if formula is not None:
+                Counter.total += formula(*tree_map(shape, args), **tree_map(shape, kwargs or {}),
+                                         out_val=tree_map(shape, out))  # fmt: skip
+            return out
+
+    flops = []
+    for update_index in (1, 2):  # the critics alone, then the critics and the actor
+        Counter.total = 0
+        with Counter():
+            stacked.update(stack, update_index)
+        flops.append(float(Counter.total))
+    return flops[0], flops[1]
+
+
+def bmm_gflops(agents: int, batch: int, width: int, repeats: int = 2000) -> float:
+    """GFLOP/s of torch.bmm on the stacked hidden layer's shape [agents, batch, width] @ [agents, width, width]:
+    what this core's matrix products reach on the update's largest product."""
+    a, b = torch.randn(agents, batch, width), torch.randn(agents, width, width)
+    for _ in range(100):
+        torch.bmm(a, b)
+    start = time.perf_counter()
+    for _ in range(repeats):
+        torch.bmm(a, b)
+    return 2 * agents * batch * width * width * repeats / (time.perf_counter() - start) / 1e9
+
+
 def stacked_update(args: argparse.Namespace) -> list[str]:
     """ms per update of `--agents` stacked agents (`StackedTD3`) and of one `Learner.update`, alternated in
     blocks of `--update-block` updates over `--update-blocks` pairs in this process."""
@@ -365,6 +410,8 @@ def stacked_update(args: argparse.Namespace) -> list[str]:
     stacked, single = StackedTD3(learners[:]), learners[0]
     stacks = _update_samples(settings, env, args.update_block, agents=args.agents)
     samples = [stack[0] for stack in stacks]
+    # counted on an eager copy of the stack before anything steps (a stack needs equal Adam step counts)
+    critic_flops, both_flops = update_flops(StackedTD3(learners, compile_update=False), stacks[0])
     counter = {"stacked": 0, "single": 0}
 
     def run_stacked() -> None:
@@ -380,6 +427,9 @@ def stacked_update(args: argparse.Namespace) -> list[str]:
     ours, one = _alternated_ms(run_stacked, run_single, args.update_blocks, len(samples))
     ratios = [a / b for a, b in zip(ours, one, strict=True)]
     batch = settings.replay_buffer.batch_size
+    mean_flops = (critic_flops * (settings.algo.policy_delay - 1) + both_flops) / settings.algo.policy_delay
+    width = max(settings.algo.critic_hidden_sizes or settings.algo.hidden_sizes)
+    peak = bmm_gflops(args.agents, batch, width)
     what = f"{args.update_blocks} alternated blocks of {len(samples)} updates (batch {batch})"
     rows = [
         _row(f"{args.agents} TD3 agents stacked into one compiled vmapped update (`rl/stacked.py`, "
@@ -390,6 +440,56 @@ def stacked_update(args: argparse.Namespace) -> list[str]:
         _row(f"{args.agents} stacked agents' update / one agent's",
              f"{statistics.median(ratios):.2f}x ({min(ratios):.2f}-{max(ratios):.2f}) over {len(ratios)} pairs: "
              f"{statistics.median(ratios) / args.agents:.2f}x per agent"),
+        _row(f"the arithmetic of that update of all {args.agents} (matrix products, torch's FLOP formulas; policy "
+             f"delay {settings.algo.policy_delay}) against torch.bmm on its {batch} x {width} x {width} layer",
+             f"{critic_flops / 1e6:.0f} MFLOP with the critics alone, {both_flops / 1e6:.0f} with the actor, "
+             f"{mean_flops / 1e6:.0f} on average: {mean_flops / statistics.median(ours) / 1e6:.1f} GFLOP/s at the "
+             f"median; bmm {peak:.0f} GFLOP/s, so the products alone take >= {mean_flops / peak / 1e6:.2f} ms"),
+    ]  # fmt: skip
+    for row in rows:
+        print(row, flush=True)
+    return rows
+
+
+def stacked_evaluation(args: argparse.Namespace) -> list[str]:
+    """Seconds for the evaluations of `--agents` agents (100 episodes each, the training's evaluation env):
+    one stacked rollout against one `evaluate` per agent, alternated `--repeats` times after a warm-up pair."""
+    from rip_torchrl.envs.factory import make_env
+    from rip_torchrl.rl.learner import make_learner
+    from rip_torchrl.rl.settings import Settings
+    from rip_torchrl.rl.stacked import StackedTD3
+    from rip_torchrl.train import evaluate, evaluate_stacked, make_training_env
+
+    cfg = compose_config(args.overrides)
+    settings = Settings.from_config(cfg)
+    env = make_training_env(cfg, num_envs=NUM_ENVS, seed=0)
+    learners = []
+    for agent in range(args.agents):
+        torch.manual_seed(agent)
+        learners.append(make_learner(settings, env.action_spec_unbatched))
+    stacked = StackedTD3(learners, compile_update=False)  # only its averaged actors act here
+    episodes = cfg.train.eval_episodes
+    alone_env, stacked_env = make_env(cfg, batch_size=(episodes,)), make_env(cfg, batch_size=(args.agents * episodes,))
+    seeds = [10_000 + agent for agent in range(args.agents)]
+
+    def separately() -> None:
+        for learner, seed in zip(learners, seeds, strict=True):
+            evaluate(alone_env, learner.averaged_actor.module, seed)
+
+    def together() -> None:
+        evaluate_stacked(stacked_env, stacked, seeds)
+
+    alone_ms, together_ms = _alternated_ms(separately, together, args.repeats, 1)
+    ratios = [a / b for a, b in zip(alone_ms, together_ms, strict=True)]
+    what = f"{args.agents} agents' evaluations, {episodes} episodes each ({' '.join(args.overrides) or 'the defaults'})"
+    bench = f"python benchmarks/bench_train.py evaluation --agents {args.agents} --repeats {args.repeats}" + (
+        f" --overrides {' '.join(args.overrides)}" if args.overrides else ""
+    )
+    rows = [
+        _row(f"{what}: one stacked rollout (`train.evaluate_stacked`)",
+             f"{_spread([t / 1e3 for t in together_ms], '.1f')} s", bench),
+        _row(f"{what}: one `train.evaluate` per agent", f"{_spread([t / 1e3 for t in alone_ms], '.1f')} s", bench),
+        _row(f"{what}: separate / stacked", f"{_spread(ratios, '.2f')}x over {len(ratios)} pairs", bench),
     ]  # fmt: skip
     for row in rows:
         print(row, flush=True)
@@ -398,7 +498,8 @@ def stacked_update(args: argparse.Namespace) -> list[str]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("mode", choices=["learn", "throughput", "update", "stacked", "seeds", "all", "sb3-once"])
+    modes = ["learn", "throughput", "update", "stacked", "evaluation", "seeds", "all", "sb3-once"]
+    parser.add_argument("mode", choices=modes)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--other-algos", nargs="*", default=["ddpg", "sac"])
     parser.add_argument("--max-frames", type=int, default=100_000)
@@ -407,7 +508,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--update-blocks", type=int, default=20)
     parser.add_argument("--update-block", type=int, default=64)
-    parser.add_argument("--agents", type=int, default=8, help="stacked, seeds: agents in one update")
+    parser.add_argument("--agents", type=int, default=8, help="stacked, evaluation, seeds: agents in one update")
     parser.add_argument("--overrides", nargs="*", default=[], help="seeds: rip-train overrides for every run")
     parser.add_argument("--update", type=Path, help="BENCHMARKS.md to rewrite")
     args = parser.parse_args()
@@ -422,6 +523,11 @@ def main() -> None:
             replace_block(args.update, "bench-train-update", rows)
         if args.mode == "update":
             return
+    if args.mode == "evaluation":
+        rows = stacked_evaluation(args)
+        if args.update:
+            replace_block(args.update, "bench-train-evaluation", rows)
+        return
     if args.mode in ("stacked", "all"):
         rows = stacked_update(args)
         if args.update:

@@ -171,7 +171,7 @@ class StackedAveragedActors:
 def evaluate_stacked(env: TransformedEnv, stacked: StackedTD3, seeds: list[int]) -> list[tuple[float, float]]:
     """`evaluate` of each stacked agent, all in one rollout: `env` has K blocks of a run's evaluation
     episodes, agent k's block drawing the resets `evaluate(..., seed=seeds[k])` would. Per agent (mean return,
-    success rate), the same figures as its own evaluation (tests/rl/test_train.py)."""
+    success rate), the same figures as its own evaluation (tests/rl/test_stacked.py)."""
     trajectories = run_episodes(env, StackedAveragedActors(stacked), seeds)
     success = trajectories.metrics(env.base_env.plant.arm.limit)["success"].float().reshape(stacked.agents, -1)
     returns = trajectories.returns.reshape(stacked.agents, -1)
@@ -355,6 +355,7 @@ class SeedRun:
         return self.cfg.seed + 10_000
 
     def evaluation_due(self) -> bool:
+        """Whether `after_learning` evaluates at the current frames."""
         return self.schedule.next["eval"] <= self.progress.frames
 
     def after_learning(self, batch: TensorDictBase, interrupted: bool,
@@ -423,9 +424,11 @@ def _train_vectorized_seeds(cfg: DictConfig, run_dir: Path, settings: Settings) 
     """`train.vectorized_seeds = K`: seeds seed .. seed + K - 1 side by side, each a `SeedRun` in
     `<run dir>/seed_<n>/` (its own env, buffer, exploration, evaluation, checkpoints, logs and config: a run
     directory that rip-eval, rip-export and `resume=` take as any other), their learners stepped as one
-    `StackedTD3` and their evaluations run as one rollout (`evaluate_stacked`: each seed on its own resets). Each seed draws its initial networks, collection and mini-batches from its own RNG stream,
-    seeded as a single run's; the stacked update (the target policy's noise) draws from one stream of its
-    own. A seed that stops keeps its slot in the stack; its results are no longer read.
+    `StackedTD3` and their evaluations run as one rollout (`evaluate_stacked`: each seed on its own resets,
+    drawing nothing from the global RNG, as `evaluate`). Each seed draws its initial networks, collection and
+    mini-batches from its own RNG stream, seeded as a single run's; the stacked update (the target policy's
+    noise) draws from one stream of its own. A seed that stops keeps its slot in the stack; its results are no
+    longer read.
 
     The top `summary.json` holds each seed's."""
     seeds = list(range(cfg.seed, cfg.seed + settings.train.vectorized_seeds))
