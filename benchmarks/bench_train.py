@@ -336,6 +336,17 @@ def update_floor(args: argparse.Namespace) -> list[str]:
     return rows
 
 
+def _seeded_learners(settings, env, seeds) -> list:
+    """One fresh `Learner` per seed, its networks drawn after `torch.manual_seed(seed)`."""
+    from rip_torchrl.rl.learner import make_learner
+
+    learners = []
+    for seed in seeds:
+        torch.manual_seed(seed)
+        learners.append(make_learner(settings, env.action_spec_unbatched))
+    return learners
+
+
 def update_flops(stacked, stack) -> tuple[float, float]:
     """The arithmetic of one stacked update without and with the actor's step (policy delay), in FLOP: the
     matrix products torch's own FLOP formulas count (`torch.utils.flop_counter`), run eagerly."""
@@ -382,7 +393,6 @@ def bmm_gflops(agents: int, batch: int, width: int, repeats: int = 2000) -> floa
 def stacked_update(args: argparse.Namespace) -> list[str]:
     """ms per update of `--agents` stacked agents (`StackedTD3`) and of one `Learner.update`, alternated in
     blocks of `--update-block` updates over `--update-blocks` pairs in this process."""
-    from rip_torchrl.rl.learner import make_learner
     from rip_torchrl.rl.settings import Settings
     from rip_torchrl.rl.stacked import StackedTD3, matches_learners
     from rip_torchrl.train import make_training_env
@@ -391,10 +401,7 @@ def stacked_update(args: argparse.Namespace) -> list[str]:
     exact = compose_config(["algo.policy_noise=0.0", "algo.smoothness_spatial_weight=0.0"])
     exact_settings = Settings.from_config(exact)
     env = make_training_env(exact, num_envs=NUM_ENVS, seed=0)
-    checked, copies = [], []
-    for agent in range(6):
-        torch.manual_seed(agent % 3)
-        (checked if agent < 3 else copies).append(make_learner(exact_settings, env.action_spec_unbatched))
+    checked, copies = (_seeded_learners(exact_settings, env, range(3)) for _ in range(2))
     samples = _update_samples(exact_settings, env, 6, agents=3)
     difference = matches_learners(StackedTD3(checked), checked, samples, copies)
     if difference > 1e-5:
@@ -403,10 +410,7 @@ def stacked_update(args: argparse.Namespace) -> list[str]:
     cfg = compose_config()
     settings = Settings.from_config(cfg)
     env = make_training_env(cfg, num_envs=NUM_ENVS, seed=0)
-    learners = []
-    for agent in range(args.agents):
-        torch.manual_seed(agent)
-        learners.append(make_learner(settings, env.action_spec_unbatched))
+    learners = _seeded_learners(settings, env, range(args.agents))
     stacked, single = StackedTD3(learners[:]), learners[0]
     stacks = _update_samples(settings, env, args.update_block, agents=args.agents)
     samples = [stack[0] for stack in stacks]
@@ -455,7 +459,6 @@ def stacked_evaluation(args: argparse.Namespace) -> list[str]:
     """Seconds for the evaluations of `--agents` agents (100 episodes each, the training's evaluation env):
     one stacked rollout against one `evaluate` per agent, alternated `--repeats` times after a warm-up pair."""
     from rip_torchrl.envs.factory import make_env
-    from rip_torchrl.rl.learner import make_learner
     from rip_torchrl.rl.settings import Settings
     from rip_torchrl.rl.stacked import StackedTD3
     from rip_torchrl.train import evaluate, evaluate_stacked, make_training_env
@@ -463,10 +466,7 @@ def stacked_evaluation(args: argparse.Namespace) -> list[str]:
     cfg = compose_config(args.overrides)
     settings = Settings.from_config(cfg)
     env = make_training_env(cfg, num_envs=NUM_ENVS, seed=0)
-    learners = []
-    for agent in range(args.agents):
-        torch.manual_seed(agent)
-        learners.append(make_learner(settings, env.action_spec_unbatched))
+    learners = _seeded_learners(settings, env, range(args.agents))
     stacked = StackedTD3(learners, compile_update=False)  # only its averaged actors act here
     episodes = cfg.train.eval_episodes
     alone_env, stacked_env = make_env(cfg, batch_size=(episodes,)), make_env(cfg, batch_size=(args.agents * episodes,))
