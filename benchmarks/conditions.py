@@ -25,6 +25,15 @@ CONDITIONS: dict[str, list[str]] = {
     ],
     "realistic model (`env=sim2real`)": ["env=sim2real"],
     "stress test (`env=stress`: +-20 %, 2048 counts, 1 step delay)": ["env=stress"],
+    # The paper's 5 s episode puts the catch's settling inside the steady window (t = 3-5 s); in 10 s episodes
+    # the window is t = 8-10 s, so these rows tell a slowly settling balance from a limit cycle.
+    "ideal sensors, nominal plant, 10 s episodes": ["env=default", "env.episode_time=10"],
+    "the firmware's sensors, nominal plant, 10 s episodes": [
+        "env=default",
+        "env.sensors.counts_per_revolution=2048",
+        "env.episode_time=10",
+    ],
+    "realistic model, 10 s episodes": ["env=sim2real", "env.episode_time=10"],
 }
 COLUMNS = (
     ("swing-up median (s)", "swing_up_time", "{:.3f}"),
