@@ -11,19 +11,27 @@ times 1 + U(-r, r), or the per-parameter ranges of conf/env/sim2real.yaml), each
 action delay (the voltage applied during period k is then u_{k-1}). A second search minimizes the worst
 radius over 15 such plants x 2 delays; both K are evaluated on 45 held-out plants x 2 delays.
 
-    python benchmarks/balance_margin.py [plant] [--range 0.2 | --preset sim2real] [--seed 0]
+With `--policy actor.onnx` the exported actor's own local feedback (its finite-difference Jacobian at the
+upright equilibrium) is evaluated on the same held-out plants beside the two designed gains: whether a
+trained balance is locally robust to the parameters and the delay, the filter on the velocities aside.
+
+    python benchmarks/balance_margin.py [plant] [--range 0.2 | --preset sim2real] [--seed 0] [--policy PATH]
 """
 
 from __future__ import annotations
 
 import argparse
 from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
 
 import torch
 from torch import Tensor
 
 from rip_torchrl.config import build_dataclass, compose_config
 from rip_torchrl.control.lqr import discretize_zoh
+from rip_torchrl.export.runtime import OnnxActor
 from rip_torchrl.plant.dynamics import PHYSICAL_KEYS, linearize_upright, physical_vector
 from rip_torchrl.plant.params import PlantParams, load_plant
 from rip_torchrl.task.randomization import DomainRandomization
@@ -138,8 +146,32 @@ def report(label: str, plants: tuple[Tensor, Tensor, Tensor], gain: Tensor) -> N
     print(f"  {label}: " + "; ".join(parts))
 
 
+# Where each of the gain's inputs (theta, phi, dtheta, dphi, u_prev) sits in the observation: at upright
+# d sin(x)/dx = 1 and d cos(x)/dx = 0, so the angles enter through their sines alone.
+GAIN_OBSERVATION_INDEX = (0, 3, 2, 5, 6)
+UPRIGHT_OBSERVATION = (0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0)
+
+
+def policy_gain(path: Path, step: float = 1e-3) -> Tensor:
+    """The actor's local feedback [5] at upright: central differences of its action per observation input."""
+    actor = OnnxActor(path)
+    gain = []
+    for index in GAIN_OBSERVATION_INDEX:
+        probe = np.tile(np.asarray(UPRIGHT_OBSERVATION, dtype=np.float32), (2, 1))
+        probe[0, index] += step
+        probe[1, index] -= step
+        action = actor(probe).reshape(-1).astype(np.float64)
+        gain.append((action[0] - action[1]) / (2 * step))
+    return torch.tensor(gain, dtype=torch.float64)
+
+
 def robust_analysis(
-    plant: PlantParams, randomization: DomainRandomization, period: float, seed: int, nominal: Tensor
+    plant: PlantParams,
+    randomization: DomainRandomization,
+    period: float,
+    seed: int,
+    nominal: Tensor,
+    policies: dict[str, Tensor],
 ) -> None:
     """Search K for the worst radius over training plants; compare it with `nominal` on held-out plants."""
     sampler = torch.Generator().manual_seed(seed)
@@ -153,6 +185,12 @@ def robust_analysis(
     print(f"held-out: {HELD_OUT_PLANTS} plants x delay {DELAYS}")
     report("robust K ", held_out, robust)
     report("nominal K", held_out, nominal)
+    for label, gain in policies.items():
+        gains = [round(value, 3) for value in gain.tolist()]
+        print(f"  {label}: local gain {gains} (phi: {gain[1].item() * plant.motor.max_voltage:.0f} V/rad)")
+        report(f"{label} (nominal plant)", (*(t.unsqueeze(0) for t in discrete_plant(plant, period)),
+                                            torch.tensor([plant.motor.max_voltage], dtype=torch.float64)), gain)  # fmt: skip
+        report(label, held_out, gain)
 
 
 def main() -> None:
@@ -162,6 +200,7 @@ def main() -> None:
     spread.add_argument("--range", type=float, default=0.2, help="relative range r on every physical parameter")
     spread.add_argument("--preset", choices=["sim2real"], help="the per-parameter ranges of conf/env/<preset>.yaml")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--policy", type=Path, action="append", default=[], help="an exported actor.onnx")
     args = parser.parse_args()
     plant = load_plant(args.plant)
     if args.preset:
@@ -172,7 +211,8 @@ def main() -> None:
         randomization = DomainRandomization(relative_range=args.range)
     period = env.period  # Ts (s) of the training env (conf/env/*.yaml)
     nominal = nominal_analysis(args.plant, plant, period, args.seed)
-    robust_analysis(plant, randomization, period, args.seed, nominal)
+    policies = {str(path): policy_gain(path) for path in args.policy}
+    robust_analysis(plant, randomization, period, args.seed, nominal, policies)
 
 
 if __name__ == "__main__":
