@@ -25,7 +25,6 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-
 import torch
 from torch import Tensor
 
@@ -188,8 +187,9 @@ def robust_analysis(
     for label, gain in policies.items():
         gains = [round(value, 3) for value in gain.tolist()]
         print(f"  {label}: local gain {gains} (phi: {gain[1].item() * plant.motor.max_voltage:.0f} V/rad)")
-        report(f"{label} (nominal plant)", (*(t.unsqueeze(0) for t in discrete_plant(plant, period)),
-                                            torch.tensor([plant.motor.max_voltage], dtype=torch.float64)), gain)  # fmt: skip
+        ad, bd = discrete_plant(plant, period)
+        nominal_plant = (ad.unsqueeze(0), bd.unsqueeze(0), torch.tensor([plant.motor.max_voltage], dtype=torch.float64))
+        report(f"{label} (nominal plant)", nominal_plant, gain)
         report(label, held_out, gain)
 
 
