@@ -33,6 +33,7 @@ from rip_torchrl.control.lqr import discretize_zoh
 from rip_torchrl.export.runtime import OnnxActor
 from rip_torchrl.plant.dynamics import PHYSICAL_KEYS, linearize_upright, physical_vector
 from rip_torchrl.plant.params import PlantParams, load_plant
+from rip_torchrl.plant.sensors import SensorModel
 from rip_torchrl.task.randomization import DomainRandomization
 
 TRAIN_PLANTS, HELD_OUT_PLANTS, DELAYS = 15, 45, (0, 1)
@@ -65,6 +66,50 @@ def closed_loop(ad: Tensor, bd: Tensor, gain: Tensor, max_voltage: Tensor | floa
 def spectral_radius(ad: Tensor, bd: Tensor, gain: Tensor, max_voltage: Tensor | float, delay_steps: int = 0) -> Tensor:
     """Closed-loop spectral radius [..., N] (see `closed_loop`); below 1 is stable."""
     return torch.linalg.eigvals(closed_loop(ad, bd, gain, max_voltage, delay_steps)).abs().amax(-1)
+
+
+def filtered_loop_radius(
+    ad: Tensor, bd: Tensor, gain: Tensor, max_voltage: Tensor, delay_steps: int, pole: float, period: float
+) -> Tensor:
+    """Spectral radius [P] of the loop with the firmware's velocity estimator (`SensorModel`): the gain [5]
+    reads v_k = pole v_{k-1} + (1 - pole) (angle_k - angle_{k-1}) / period instead of the true velocities.
+    Loop state [x (5), u_{k-1}, theta_{k-1}, phi_{k-1}, v_theta, v_phi]; plants ad [P, 5, 5], bd [P, 5, 1]."""
+    n = ad.shape[-1]
+    size = n + 5
+    u_prev, angle_prev, velocity = n, (n + 1, n + 2), (n + 3, n + 4)
+    estimate = torch.zeros(2, size, dtype=torch.float64)  # v_k as rows over the loop state
+    for axis in range(2):
+        estimate[axis, velocity[axis]] = pole
+        estimate[axis, axis] += (1.0 - pole) / period
+        estimate[axis, angle_prev[axis]] -= (1.0 - pole) / period
+    feedback = gain[0] * torch.eye(size, dtype=torch.float64)[0] + gain[1] * torch.eye(size, dtype=torch.float64)[1]
+    feedback = feedback + gain[2] * estimate[0] + gain[3] * estimate[1]
+    feedback[u_prev] += gain[4]
+    loop = torch.zeros(ad.shape[0], size, size, dtype=torch.float64)
+    loop[:, :n, :n] = ad
+    drive = max_voltage[:, None] * bd[..., 0]  # [P, n]
+    if delay_steps == 0:
+        loop[:, :n, :] += drive[:, :, None] * feedback
+    else:
+        loop[:, :n, u_prev] += drive
+    loop[:, u_prev, :] = feedback
+    loop[:, angle_prev[0], 0] = 1.0
+    loop[:, angle_prev[1], 1] = 1.0
+    loop[:, velocity[0], :] = estimate[0]
+    loop[:, velocity[1], :] = estimate[1]
+    return torch.linalg.eigvals(loop).abs().amax(-1)
+
+
+def report_filtered(
+    label: str, plants: tuple[Tensor, Tensor, Tensor], gain: Tensor, pole: float, period: float
+) -> None:
+    """`report` with the velocity estimator in the loop."""
+    parts = []
+    for delay in DELAYS:
+        radii = filtered_loop_radius(plants[0], plants[1], gain, plants[2], delay, pole, period)
+        parts.append(f"delay {delay}: {(radii < 1).double().mean().item():.0%} stable, worst {radii.max():.4f}, "
+                     f"median {radii.median():.4f}")  # fmt: skip
+    print(f"  {label}, velocity filter in the loop: " + "; ".join(parts))
 
 
 def discrete_plant(plant: PlantParams, period: float) -> tuple[Tensor, Tensor]:
@@ -171,6 +216,7 @@ def robust_analysis(
     seed: int,
     nominal: Tensor,
     policies: dict[str, Tensor],
+    filter_pole: float | None = None,
 ) -> None:
     """Search K for the worst radius over training plants; compare it with `nominal` on held-out plants."""
     sampler = torch.Generator().manual_seed(seed)
@@ -184,6 +230,9 @@ def robust_analysis(
     print(f"held-out: {HELD_OUT_PLANTS} plants x delay {DELAYS}")
     report("robust K ", held_out, robust)
     report("nominal K", held_out, nominal)
+    if filter_pole is not None:
+        report_filtered("robust K ", held_out, robust, filter_pole, period)
+        report_filtered("nominal K", held_out, nominal, filter_pole, period)
     for label, gain in policies.items():
         gains = [round(value, 3) for value in gain.tolist()]
         print(f"  {label}: local gain {gains} (phi: {gain[1].item() * plant.motor.max_voltage:.0f} V/rad)")
@@ -191,6 +240,8 @@ def robust_analysis(
         nominal_plant = (ad.unsqueeze(0), bd.unsqueeze(0), torch.tensor([plant.motor.max_voltage], dtype=torch.float64))
         report(f"{label} (nominal plant)", nominal_plant, gain)
         report(label, held_out, gain)
+        if filter_pole is not None:
+            report_filtered(label, held_out, gain, filter_pole, period)
 
 
 def main() -> None:
@@ -201,6 +252,11 @@ def main() -> None:
     spread.add_argument("--preset", choices=["sim2real"], help="the per-parameter ranges of conf/env/<preset>.yaml")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--policy", type=Path, action="append", default=[], help="an exported actor.onnx")
+    parser.add_argument(
+        "--velocity-filter",
+        action="store_true",
+        help="also with the env's velocity estimator (sensors.velocity_cutoff_hz)",
+    )
     args = parser.parse_args()
     plant = load_plant(args.plant)
     if args.preset:
@@ -212,7 +268,8 @@ def main() -> None:
     period = env.period  # Ts (s) of the training env (conf/env/*.yaml)
     nominal = nominal_analysis(args.plant, plant, period, args.seed)
     policies = {str(path): policy_gain(path) for path in args.policy}
-    robust_analysis(plant, randomization, period, args.seed, nominal, policies)
+    pole = build_dataclass(SensorModel, env.sensors, "env.sensors").filter_coefficient(period)
+    robust_analysis(plant, randomization, period, args.seed, nominal, policies, pole if args.velocity_filter else None)
 
 
 if __name__ == "__main__":
