@@ -11,11 +11,14 @@ times 1 + U(-r, r), or the per-parameter ranges of conf/env/sim2real.yaml), each
 action delay (the voltage applied during period k is then u_{k-1}). A second search minimizes the worst
 radius over 15 such plants x 2 delays; both K are evaluated on 45 held-out plants x 2 delays.
 
-With `--policy actor.onnx` the exported actor's own local feedback (its finite-difference Jacobian at the
-upright equilibrium) is evaluated on the same held-out plants beside the two designed gains: whether a
-trained balance is locally robust to the parameters and the delay, the filter on the velocities aside.
+With `--policy PATH` (rip-eval's path: actor.onnx, a checkpoint, a run dir) the policy's own local
+feedback (its finite-difference Jacobian at the upright equilibrium) is evaluated on the same held-out
+plants beside the two designed gains: whether a trained balance is locally robust to the parameters and
+the delay. `--velocity-filter` adds the env's velocity estimator (finite difference and low-pass) to
+every loop.
 
     python benchmarks/balance_margin.py [plant] [--range 0.2 | --preset sim2real] [--seed 0] [--policy PATH]
+        [--velocity-filter]
 """
 
 from __future__ import annotations
@@ -24,13 +27,14 @@ import argparse
 from collections.abc import Callable
 from pathlib import Path
 
-import numpy as np
 import torch
+from tensordict import TensorDict
 from torch import Tensor
 
 from rip_torchrl.config import build_dataclass, compose_config
 from rip_torchrl.control.lqr import discretize_zoh
-from rip_torchrl.export.runtime import OnnxActor
+from rip_torchrl.envs.factory import make_env
+from rip_torchrl.evaluation.policies import infer_policy_kind, load_policy
 from rip_torchrl.plant.dynamics import PHYSICAL_KEYS, linearize_upright, physical_vector
 from rip_torchrl.plant.params import PlantParams, load_plant
 from rip_torchrl.plant.sensors import SensorModel
@@ -197,15 +201,17 @@ UPRIGHT_OBSERVATION = (0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0)
 
 
 def policy_gain(path: Path, step: float = 1e-3) -> Tensor:
-    """The actor's local feedback [5] at upright: central differences of its action per observation input."""
-    actor = OnnxActor(path)
+    """The local feedback [5] at upright of any policy rip-eval loads (a checkpoint or run dir, .onnx, int8,
+    .c): central differences of its action per observation input."""
+    env = make_env(compose_config(), batch_size=[2], seed=0)
+    policy = load_policy(infer_policy_kind(path), path, env)
     gain = []
     for index in GAIN_OBSERVATION_INDEX:
-        probe = np.tile(np.asarray(UPRIGHT_OBSERVATION, dtype=np.float32), (2, 1))
+        probe = torch.tensor(UPRIGHT_OBSERVATION, dtype=torch.float32).repeat(2, 1)
         probe[0, index] += step
         probe[1, index] -= step
-        action = actor(probe).reshape(-1).astype(np.float64)
-        gain.append((action[0] - action[1]) / (2 * step))
+        action = policy(TensorDict({"observation": probe}, batch_size=[2])).reshape(-1).double()
+        gain.append((action[0] - action[1]).item() / (2 * step))
     return torch.tensor(gain, dtype=torch.float64)
 
 
@@ -251,7 +257,9 @@ def main() -> None:
     spread.add_argument("--range", type=float, default=0.2, help="relative range r on every physical parameter")
     spread.add_argument("--preset", choices=["sim2real"], help="the per-parameter ranges of conf/env/<preset>.yaml")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--policy", type=Path, action="append", default=[], help="an exported actor.onnx")
+    parser.add_argument(
+        "--policy", type=Path, action="append", default=[], help="a policy file or run dir (as rip-eval's path)"
+    )
     parser.add_argument(
         "--velocity-filter",
         action="store_true",
