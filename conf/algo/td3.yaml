@@ -34,9 +34,6 @@ smoothness_temporal_weight: 0.1
 # per feature [sin th, cos th, dth, sin phi, cos phi, dphi, u_prev]: ~3 counts of a 2048-count encoder,
 # the velocity estimate's quantization noise, exact previous action
 smoothness_observation_std: [0.01, 0.01, 0.3, 0.01, 0.01, 0.3, 0.0]
-# true: the temporal term reads s_t+1 with s_t's previous action, so it bounds how fast the action follows
-# the measured state without rewarding a positive weight on the fed-back u_prev, a lag (rl/smoothness.py).
-smoothness_temporal_holds_previous_action: false
 # Asymmetric actor-critic (ours): the critics also read the env's `privileged` key (true state with the motor
 # current, the episode's parameters and latency); the exported actor sees only the observation.
 critic_privileged: true

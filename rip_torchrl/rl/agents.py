@@ -54,8 +54,6 @@ class AlgoConfig:
     smoothness_spatial_weight: float
     smoothness_temporal_weight: float
     smoothness_observation_std: tuple[float, ...]  # spatial perturbation per observation feature
-    # The temporal term reads the next observation with the current one's previous action (rl/smoothness.py).
-    smoothness_temporal_holds_previous_action: bool
     # LayerNorm after each hidden layer of the critics (not the actor, which is exported as the seed's network).
     critic_layer_norm: bool
     # The evaluated and shipped actor is a Polyak average of the trained one (rl/averaging.py); 1.0 is

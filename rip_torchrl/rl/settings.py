@@ -27,7 +27,6 @@ VALUES_BEFORE_THE_OPTION: dict[str, Any] = {
     "algo.smoothness_spatial_weight": 0.0,
     "algo.smoothness_temporal_weight": 0.0,
     "algo.smoothness_observation_std": [0.0] * OBSERVATION_DIM,
-    "algo.smoothness_temporal_holds_previous_action": False,
     "algo.critic_layer_norm": False,
     "algo.actor_average_tau": 1.0,  # the trained actor itself was evaluated and saved
     "algo.critic_privileged": False,

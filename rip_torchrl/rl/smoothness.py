@@ -10,12 +10,6 @@ quantized to int8 (99th-percentile action error 0.30). Two penalties on the acto
   change little within sensor-noise-sized balls around each replayed observation;
 - temporal: ``mean (pi(s_t) - pi(s_{t+1}))^2`` over replayed transitions: consecutive actions
   stay close, which the reward's action-change term asks of the behaviour but not of the network.
-  s_{t+1} carries the action u_t as its previous action, and under a stabilizing feedback the state's
-  response to a change of u_t moves pi the other way; the term is then lowered by a positive weight on
-  u_prev, a low-pass of the actor's own output: a lag that one step of delay turns into an oscillation
-  (benchmarks/balance_margin.py --velocity-filter). With ``smoothness_temporal_holds_previous_action``
-  s_{t+1} is read with s_t's previous action, and the term bounds how fast the action follows the
-  measured state alone.
 """
 
 from __future__ import annotations
@@ -26,10 +20,7 @@ import torch
 from tensordict import TensorDictBase
 from torch import Tensor, nn
 
-from rip_torchrl.interface.observation import OBSERVATION_KEYS
 from rip_torchrl.rl.agents import ALGORITHM_TABLE, AlgoConfig
-
-PREVIOUS_ACTION = OBSERVATION_KEYS.index("previous_action")
 
 
 def make_smoothness_penalty(algo: AlgoConfig, actor_network: nn.Module) -> Callable[[TensorDictBase], Tensor] | None:
@@ -45,7 +36,6 @@ def make_smoothness_penalty(algo: AlgoConfig, actor_network: nn.Module) -> Calla
     if ALGORITHM_TABLE[algo.name].stochastic_actor:
         raise ValueError("smoothness_*_weight: the smoothness penalties are for the deterministic actors (td3, ddpg)")
     observation_std = torch.tensor(algo.smoothness_observation_std, dtype=torch.float32)
-    hold_previous_action = algo.smoothness_temporal_holds_previous_action
 
     def penalty(sample: TensorDictBase, act: Callable[[Tensor], Tensor] = actor_network) -> Tensor:
         observation = sample["observation"]
@@ -55,11 +45,7 @@ def make_smoothness_penalty(algo: AlgoConfig, actor_network: nn.Module) -> Calla
             perturbed = observation + torch.randn_like(observation) * observation_std
             total = total + spatial_weight * (act(perturbed) - action).pow(2).mean()
         if temporal_weight:
-            next_observation = sample["next", "observation"]
-            if hold_previous_action:
-                next_observation = next_observation.clone()
-                next_observation[..., PREVIOUS_ACTION] = observation[..., PREVIOUS_ACTION]
-            next_action = act(next_observation)
+            next_action = act(sample["next", "observation"])
             total = total + temporal_weight * (next_action - action).pow(2).mean()
         return total
 

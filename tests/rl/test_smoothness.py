@@ -2,10 +2,8 @@
 
 import pytest
 import torch
-from tensordict import TensorDict
 
 from rip_torchrl.config import ConfigError, compose_config
-from rip_torchrl.interface.observation import OBSERVATION_DIM, OBSERVATION_KEYS
 from rip_torchrl.rl.agents import make_actor
 from rip_torchrl.rl.settings import Settings
 from rip_torchrl.rl.smoothness import make_smoothness_penalty
@@ -14,13 +12,12 @@ from rip_torchrl.train import TRANSITION_KEYS, make_training_env
 STD = "[0.01,0.01,0.3,0.01,0.01,0.3,0.0]"
 
 
-def _setup(spatial: float, temporal: float, *overrides: str):
+def _setup(spatial: float, temporal: float):
     cfg = compose_config(
         [
             f"algo.smoothness_spatial_weight={spatial}",
             f"algo.smoothness_temporal_weight={temporal}",
             f"algo.smoothness_observation_std={STD}",
-            *overrides,
         ]
     )
     settings = Settings.from_config(cfg)
@@ -43,55 +40,6 @@ def test_temporal_term_is_the_mean_squared_change_between_consecutive_actions():
     with torch.no_grad():
         expected = 2.0 * (network(sample["next", "observation"]) - network(sample["observation"])).pow(2).mean()
         assert torch.allclose(penalty(sample), expected)
-
-
-HOLD = "algo.smoothness_temporal_holds_previous_action=true"
-PREVIOUS_ACTION = OBSERVATION_KEYS.index("previous_action")
-
-
-def test_held_temporal_term_reads_the_next_state_with_the_current_previous_action():
-    settings, network, sample = _setup(0.0, 2.0, HOLD)
-    penalty = make_smoothness_penalty(settings.algo, network)
-    observation, next_observation = sample["observation"], sample["next", "observation"].clone()
-    assert not torch.equal(next_observation[:, PREVIOUS_ACTION], observation[:, PREVIOUS_ACTION])
-    next_observation[:, PREVIOUS_ACTION] = observation[:, PREVIOUS_ACTION]
-    with torch.no_grad():
-        expected = 2.0 * (network(next_observation) - network(observation)).pow(2).mean()
-        assert torch.allclose(penalty(sample), expected)
-
-
-@pytest.mark.parametrize("hold", [False, True])
-def test_only_the_plain_temporal_term_teaches_the_actor_to_feed_back_its_last_action(hold: bool):
-    """A stabilizing linear actor a = k x + w u_prev on transitions whose state answers each action u_t
-    against the actor (k dx = -u_t): the plain term is lowered by w = k / 2 > 0, a low-pass of the actor's
-    own output; the held term does not see w at all."""
-    settings, _, _ = _setup(0.0, 1.0, f"algo.smoothness_temporal_holds_previous_action={hold}")
-    network = torch.nn.Linear(OBSERVATION_DIM, 1, bias=False)
-    with torch.no_grad():
-        network.weight.zero_()
-        network.weight[0, 0] = 1.0  # k on sin theta, w = 0
-    generator = torch.Generator().manual_seed(0)
-    observation = torch.randn(256, OBSERVATION_DIM, generator=generator)
-    action = torch.randn(256, generator=generator)
-    next_observation = observation.clone()
-    next_observation[:, 0] -= action  # the state's response to u_t opposes the actor
-    next_observation[:, PREVIOUS_ACTION] = action
-    sample = TensorDict({"observation": observation, ("next", "observation"): next_observation}, batch_size=[256])
-    penalty = make_smoothness_penalty(settings.algo, network)
-    optimizer = torch.optim.SGD(network.parameters(), lr=0.05)
-    for _ in range(200):  # the penalty moves w alone: the critic's gradient is what keeps k in training
-        optimizer.zero_grad()
-        penalty(sample).backward()
-        network.weight.grad[0, :PREVIOUS_ACTION] = 0.0
-        optimizer.step()
-    previous_action_weight = network.weight[0, PREVIOUS_ACTION].item()
-    if hold:
-        assert previous_action_weight == 0.0
-    else:
-        change = action - observation[:, PREVIOUS_ACTION]
-        least_squares = float((action * change).sum() / change.pow(2).sum())  # about 1/2 for unit-normal draws
-        assert previous_action_weight == pytest.approx(least_squares, rel=1e-3)
-        assert previous_action_weight > 0.4
 
 
 def test_spatial_term_perturbs_each_feature_by_its_std():
