@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDictBase
@@ -66,6 +67,102 @@ def score(trajectories: Trajectories) -> torch.Tensor:
     return held + 50.0 * upright - 300.0 * trajectories.terminated.to(states.dtype)
 
 
+@dataclass
+class Failures:
+    """The seeded resets of `env` that a policy failed: their rows, initial states,
+    coefficients and latencies, enough to replay each one exactly in another batch."""
+
+    rows: torch.Tensor
+    initial: torch.Tensor
+    coefficients: Coefficients
+    latency: torch.Tensor
+    offsets: torch.Tensor  # [F, len(PHYSICAL_KEYS)]: each parameter's relative offset from nominal
+
+
+def failures_of(env, success: torch.Tensor, seed: int) -> Failures:
+    """The resets of `env` drawn with `seed` where `success` is False."""
+    rows = (~success).nonzero().flatten()
+    env.set_seed(seed)
+    reset = env.reset()
+    base = env.base_env
+    return Failures(
+        rows=rows,
+        initial=reset["state"][rows],
+        coefficients=Coefficients(*(value[rows] for value in base.coefficients)),
+        latency=base.latency_per_episode[rows],
+        offsets=reset["privileged"][rows, 7:-1],
+    )
+
+
+def replica_env(cfg, env, failures: Failures, copies: int):
+    """A batch of len(failures.rows) * copies envs, each failed reset repeated `copies` times: its initial
+    state, its plant and its latency, whatever seed the rollout draws."""
+    base = env.base_env
+    replica = make_env(cfg, batch_size=(len(failures.rows) * copies,), seed=0)
+    replica.base_env.reset_distribution = FixedResets(failures.initial.repeat_interleave(copies, 0))
+    replica.base_env.randomization = type(base.randomization)()  # the coefficients are set below
+    original_reset = replica.base_env._reset
+    coefficients = Coefficients(*(value.repeat_interleave(copies, 0) for value in failures.coefficients))
+    latency = failures.latency.repeat_interleave(copies, 0)
+
+    def reset_to_failed(tensordict, **kwargs):
+        out = original_reset(tensordict, **kwargs)
+        replica.base_env._coefficients = coefficients
+        replica.base_env._latency = latency
+        return out
+
+    replica.base_env._reset = reset_to_failed
+    replica.base_env.latency_substeps = base.latency_substeps  # keeps the latency path on
+    return replica
+
+
+@dataclass
+class SearchResult:
+    """Per failure: whether a candidate succeeded, the best successful residual (the best-scoring one where
+    none did) [F, knots] and the best score."""
+
+    rescued: torch.Tensor
+    residual: torch.Tensor
+    best_score: torch.Tensor
+
+
+def search_residuals(cfg, env, policy, failures: Failures, population: int, iterations: int,
+                     knot_steps: int, std: float) -> SearchResult:  # fmt: skip
+    """The cross-entropy search of this module's docstring on every failure at once."""
+    e, p = len(failures.rows), population
+    search = replica_env(cfg, env, failures, p)
+    knots = -(-env.base_env.max_steps // knot_steps)
+    mean = torch.zeros(e, knots)
+    spread = torch.full((e, knots), std)
+    best_score = torch.full((e,), -float("inf"))
+    best_rescue = torch.full((e,), -float("inf"))
+    best_residual = torch.zeros(e, knots)
+    rescued = torch.zeros(e, dtype=torch.bool)
+    elite = max(2, p // 8)
+    start = time.monotonic()
+    for iteration in range(iterations):
+        noise = torch.randn(e, p, knots)
+        noise[:, 0] = 0.0
+        residual = mean.unsqueeze(1) + spread.unsqueeze(1) * noise
+        trajectories = run_episodes(search, ResidualPolicy(policy, residual.reshape(e * p, knots), knot_steps), 0)
+        scores = score(trajectories).reshape(e, p)
+        success = trajectories.metrics()["success"].reshape(e, p)
+        rescued |= success.any(1)
+        # The residual to keep: the best successful candidate so far, else the best-scoring one.
+        ranked = scores + 1e6 * success.to(scores.dtype)
+        candidate_best, candidate = ranked.max(1)
+        better = candidate_best > best_rescue
+        best_rescue = torch.where(better, candidate_best, best_rescue)
+        best_residual[better] = residual[better, candidate[better]]
+        top = scores.topk(elite, dim=1).indices
+        chosen = residual.gather(1, top.unsqueeze(-1).expand(-1, -1, knots))
+        mean, spread = chosen.mean(1), chosen.std(1).clamp(min=0.05)
+        best_score = torch.maximum(best_score, scores.max(1).values)
+        print(f"iteration {iteration + 1}: rescued {int(rescued.sum())} of {e} failures "
+              f"({time.monotonic() - start:.0f} s)", flush=True)  # fmt: skip
+    return SearchResult(rescued=rescued, residual=best_residual, best_score=best_score)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--policy", default="onnx", help="rip-eval's policy kind: checkpoint | onnx | int8 | c")
@@ -83,56 +180,18 @@ def main() -> None:
     env = make_env(cfg, batch_size=(args.episodes,), seed=0)
     policy = load_policy(args.policy, args.path, env)
     success = run_episodes(env, policy, 0).metrics()["success"]
-    failed = (~success).nonzero().flatten()
-    # The failed episodes' initial states, coefficients and latencies (rip-eval's seeded resets again).
-    env.set_seed(0)
-    reset = env.reset()
-    base = env.base_env
-    offsets = reset["privileged"][failed, 7:-1]
-    initial, latency = reset["state"][failed], base.latency_per_episode[failed]
-    coefficients = Coefficients(*(value[failed] for value in base.coefficients))
-    e, p = len(failed), args.population
-    search = make_env(cfg, batch_size=(e * p,), seed=0)
-    search.base_env.reset_distribution = FixedResets(initial.repeat_interleave(p, 0))
-    search.base_env.randomization = type(base.randomization)()  # the coefficients are set below
-    original_reset = search.base_env._reset
-
-    def reset_to_failed(tensordict, **kwargs):
-        out = original_reset(tensordict, **kwargs)
-        search.base_env._coefficients = Coefficients(*(value.repeat_interleave(p, 0) for value in coefficients))
-        search.base_env._latency = latency.repeat_interleave(p, 0)
-        return out
-
-    search.base_env._reset = reset_to_failed
-    search.base_env.latency_substeps = base.latency_substeps  # keeps the latency path on
-    knots = -(-base.max_steps // args.knot_steps)
-    mean = torch.zeros(e, knots)
-    std = torch.full((e, knots), args.std)
-    best_score = torch.full((e,), -float("inf"))
-    rescued = torch.zeros(e, dtype=torch.bool)
-    elite = max(2, p // 8)
-    start = time.monotonic()
-    for iteration in range(args.iterations):
-        noise = torch.randn(e, p, knots)
-        noise[:, 0] = 0.0
-        residual = mean.unsqueeze(1) + std.unsqueeze(1) * noise
-        trajectories = run_episodes(search, ResidualPolicy(policy, residual.reshape(e * p, knots), args.knot_steps), 0)
-        scores = score(trajectories).reshape(e, p)
-        rescued |= trajectories.metrics()["success"].reshape(e, p).any(1)
-        top = scores.topk(elite, dim=1).indices
-        chosen = residual.gather(1, top.unsqueeze(-1).expand(-1, -1, knots))
-        mean, std = chosen.mean(1), chosen.std(1).clamp(min=0.05)
-        best_score = torch.maximum(best_score, scores.max(1).values)
-        print(f"iteration {iteration + 1}: rescued {int(rescued.sum())} of {e} failures "
-              f"({time.monotonic() - start:.0f} s)", flush=True)  # fmt: skip
+    failures = failures_of(env, success, 0)  # rip-eval's seeded resets again
+    result = search_residuals(cfg, env, policy, failures, args.population, args.iterations, args.knot_steps, args.std)
+    rescued = result.rescued
+    e = len(failures.rows)
     print(f"{args.env}: policy {int(success.sum())} of {args.episodes}; a residual search rescues "
           f"{int(rescued.sum())} of its {e} failures: {int(success.sum() + rescued.sum())} of {args.episodes} "
           "shown feasible")  # fmt: skip
     for index in (~rescued).nonzero().flatten().tolist():
-        named = ", ".join(f"{key} {float(offsets[index, j]):+.2f}" for j, key in enumerate(PHYSICAL_KEYS)
-                          if abs(float(offsets[index, j])) > 0.1)  # fmt: skip
-        print(f"  reset {int(failed[index])} (latency {int(latency[index])} substeps): best score "
-              f"{float(best_score[index]):.0f}; {named}")  # fmt: skip
+        named = ", ".join(f"{key} {float(failures.offsets[index, j]):+.2f}" for j, key in enumerate(PHYSICAL_KEYS)
+                          if abs(float(failures.offsets[index, j])) > 0.1)  # fmt: skip
+        print(f"  reset {int(failures.rows[index])} (latency {int(failures.latency[index])} substeps): best score "
+              f"{float(result.best_score[index]):.0f}; {named}")  # fmt: skip
 
 
 if __name__ == "__main__":
