@@ -23,7 +23,8 @@ train: $(STAMP)
 # 0..K-1 in one process with REFERENCE_SEEDS=K), trained into export/reference/training_run (its config, logs
 # and actors are shipped, last.pt is not); the actor to ship chosen among every seed's best.pt, final actor and their
 # weight average on resets no training evaluated (benchmarks/select_reference.py, docs/evaluation.md); that
-# actor exported to export/reference/ (ONNX, int8, C, manifest with parity and closed-loop checks), then
+# actor refined on the swing-ups a search rescues where it fails (benchmarks/distil_rescues.py: distilled.pt)
+# and the selection run again with it as a fourth candidate; the winner exported to export/reference/ (ONNX, int8, C, manifest with parity and closed-loop checks), then
 # evaluated by rip-eval under each condition of the goals (the README's table) and flown through the int8
 # firmware in QEMU on the realistic model. env.compile_dynamics only makes the env step faster.
 REFERENCE_RUN := export/reference/training_run
@@ -31,6 +32,9 @@ REFERENCE_SEEDS := 1
 reference: $(STAMP) toolchain
 	$(BIN)/rip-train seed=0 env.compile_dynamics=true train.vectorized_seeds=$(REFERENCE_SEEDS) \
 		hydra.run.dir=$(REFERENCE_RUN)
+	$(BIN)/python benchmarks/select_reference.py $(REFERENCE_RUN)
+	$(BIN)/python benchmarks/distil_rescues.py --path $$($(BIN)/python benchmarks/select_reference.py \
+		$(REFERENCE_RUN) --selected)
 	$(BIN)/python benchmarks/select_reference.py $(REFERENCE_RUN)
 	$(BIN)/rip-export checkpoint=$$($(BIN)/python benchmarks/select_reference.py $(REFERENCE_RUN) --selected) \
 		out=export/reference

@@ -1,23 +1,25 @@
 """Can the actor absorb the swing-ups a search finds for it? Distil search-rescued episodes into the actor.
 
-    python benchmarks/distil_rescues.py --path export/reference/training_run/selected.pt --out <dir>/distilled.pt
-    python benchmarks/conditions.py --policy checkpoint --path <dir>/distilled.pt
+    python benchmarks/distil_rescues.py --path <run>/selected.pt          (writes <run>/distilled.pt)
+    python benchmarks/conditions.py --policy checkpoint --path <run>/distilled.pt
 
-1. Draws `--episodes` resets of each `--env` with `--seed` (neither rip-eval's seed 0 nor the reference
-   selection's seed 1, so the table conditions.py prints is measured on resets the distillation never saw)
-   and flies the actor on them.
+1. Draws `--episodes` resets of each `--env` (the realistic model and the stress test) with a `--seed` (neither
+   rip-eval's seed 0 nor the reference selection's seed 1, so both measure it on resets it never saw) and
+   flies the actor on them.
 2. On its failures, feasibility.py's residual search; each rescued failure keeps its best successful
    residual.
 3. Replays the rescued episodes. Until the pendulum is held for good, the target of each observation is the
    action the rescued episode applied (actor + residual, clipped); from then on, and on every episode the
    actor succeeded in, its own action (an anchor that keeps its balance).
 4. Fine-tunes a copy of the actor by squared error, half of each batch from the rescued swing-ups and half
-   from the anchor, and writes it as an actor file (the source's with new weights) that rip-eval,
-   conditions.py and rip-export read.
+   from the anchor.
+5. Repeats 1-4 for every `--seed` (3, 4 and 5) and writes the students' weight average as an actor file (the
+   source's with new weights and a `distilled_from` record) that rip-eval, conditions.py, rip-export and the
+   reference selection (`distilled.pt`) read.
 
-The search knows each episode's plant; the actor sees only its seven observations. Whether it can map the
-rescues onto its observation is the question: a lift on held-out resets says the learner, not the
-observation, leaves those points (a planner-guided refinement of the TD3 actor, not a model in the agent).
+The search knows each episode's plant; the actor sees only its seven observations, so it cannot copy every
+rescue (the rescued actions stay ~0.25 RMS away from its fit): what it keeps is the part its observation can
+tell. A source that is itself a distillation is replaced by its own source, so a rerun rewrites the same file.
 """
 
 from __future__ import annotations
@@ -34,17 +36,19 @@ from rip_torchrl.config import compose_config
 from rip_torchrl.envs.factory import make_env
 from rip_torchrl.evaluation.policies import checkpoint_file, load_checkpoint_actor
 from rip_torchrl.evaluation.rollout import Trajectories, run_episodes
+from rip_torchrl.evaluation.selection import AVERAGE_FILE, AVERAGED_FILES, DISTILLED_FILE, SELECTED_FILE
 from rip_torchrl.rl import checkpoint
 from rip_torchrl.task.success import balanced_from
 
 
-def distillation_data(env_name: str, actor_policy, args) -> tuple[torch.Tensor, ...]:
-    """(rescued observations [R, 7], their target actions [R], anchor observations [A, 7]) from one env."""
+def distillation_data(env_name: str, actor_policy, seed: int, args) -> tuple[torch.Tensor, ...]:
+    """(rescued observations [R, 7], their target actions [R], anchor observations [A, 7]) from one env's
+    resets drawn with `seed`."""
     cfg = compose_config([f"env={env_name}"])
-    env = make_env(cfg, batch_size=(args.episodes,), seed=args.seed)
-    own = run_episodes(env, actor_policy, args.seed)
+    env = make_env(cfg, batch_size=(args.episodes,), seed=seed)
+    own = run_episodes(env, actor_policy, seed)
     success = own.metrics()["success"]
-    failures = failures_of(env, success, args.seed)
+    failures = failures_of(env, success, seed)
     print(f"{env_name}: the actor holds {int(success.sum())} of {args.episodes}", flush=True)
     result = search_residuals(cfg, env, actor_policy, failures, args.population, args.iterations,
                               args.knot_steps, args.std)  # fmt: skip
@@ -76,38 +80,22 @@ def distillation_data(env_name: str, actor_policy, args) -> tuple[torch.Tensor, 
             torch.cat(anchor))  # fmt: skip
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--path", required=True, help="a rip-train actor file (best.pt, actor.pt, selected.pt)")
-    parser.add_argument("--out", type=Path, required=True, help="the distilled actor file to write")
-    parser.add_argument("--env", action="append", default=None, help="conf/env/<name>.yaml, repeatable")
-    parser.add_argument("--episodes", type=int, default=300)
-    parser.add_argument("--seed", type=int, default=3)
-    parser.add_argument("--population", type=int, default=64)
-    parser.add_argument("--iterations", type=int, default=20)
-    parser.add_argument("--knot-steps", type=int, default=10)
-    parser.add_argument("--std", type=float, default=0.5)
-    parser.add_argument("--updates", type=int, default=3000)
-    parser.add_argument("--batch", type=int, default=512, help="samples per half batch")
-    parser.add_argument("--lr", type=float, default=1e-4)
-    args = parser.parse_args()
-    torch.set_num_threads(1)
-    torch.manual_seed(0)
-    source = checkpoint_file(Path(args.path))
-    envs = args.env or ["sim2real"]
-    probe = make_env(compose_config([f"env={envs[0]}"]), batch_size=(1,), seed=0)
-    reference = load_checkpoint_actor(source, probe)
-    pieces = [distillation_data(name, reference, args) for name in envs]
+def distil(teacher, envs: list[str], seed: int, args) -> dict[str, torch.Tensor]:
+    """The weights of a copy of `teacher` (an ActorPolicy) fitted to the rescues of `envs`' resets drawn with
+    `seed` and anchored to itself elsewhere (this module's docstring, steps 1-4)."""
+    torch.manual_seed(0)  # the search's and the batches' draws: each seed's student independent of the others
+    pieces = [distillation_data(name, teacher, seed, args) for name in envs]
     rescued_obs = torch.cat([piece[0] for piece in pieces])
     rescued_act = torch.cat([piece[1] for piece in pieces]).unsqueeze(-1)
     anchor_obs = torch.cat([piece[2] for piece in pieces])
     if not len(rescued_obs):
-        raise SystemExit("distil_rescues: the search rescued no failure; nothing to distil")
+        raise SystemExit(f"distil_rescues: seed {seed}: the search rescued no failure; nothing to distil")
     with torch.no_grad():
-        anchor_act = reference.actor(_as_td(anchor_obs))["action"]
-    student = copy.deepcopy(reference.actor)
+        anchor_act = teacher.actor(_as_td(anchor_obs))["action"]
+    student = copy.deepcopy(teacher.actor)
     optimizer = torch.optim.Adam(student.parameters(), lr=args.lr)
-    print(f"distilling {len(rescued_obs)} rescued swing-up steps against {len(anchor_obs)} anchor steps", flush=True)
+    print(f"seed {seed}: distilling {len(rescued_obs)} rescued swing-up steps against {len(anchor_obs)} anchor "
+          "steps", flush=True)  # fmt: skip
     for update in range(args.updates):
         r = torch.randint(len(rescued_obs), (args.batch,))
         a = torch.randint(len(anchor_obs), (args.batch,))
@@ -119,11 +107,60 @@ def main() -> None:
         if (update + 1) % 500 == 0:
             print(f"update {update + 1}: rescue mse {rescue_loss.item():.4f}, anchor mse {anchor_loss.item():.4f}",
                   flush=True)  # fmt: skip
+    return {key: value.detach().clone() for key, value in student.state_dict().items()}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--path", required=True, help="a rip-train actor file (best.pt, actor.pt, selected.pt)")
+    parser.add_argument("--out", type=Path, default=None, help="the file to write (default: distilled.pt beside it)")
+    parser.add_argument("--env", action="append", default=None,
+                        help="conf/env/<name>.yaml, repeatable (default: sim2real and stress)")  # fmt: skip
+    parser.add_argument("--episodes", type=int, default=200, help="resets per env and seed")
+    parser.add_argument("--seed", type=int, nargs="+", default=[3, 4, 5],
+                        help="one student per seed of resets; the written actor is their weight average")  # fmt: skip
+    parser.add_argument("--population", type=int, default=64)
+    parser.add_argument("--iterations", type=int, default=12)
+    parser.add_argument("--knot-steps", type=int, default=10)
+    parser.add_argument("--std", type=float, default=0.5)
+    parser.add_argument("--updates", type=int, default=3000)
+    parser.add_argument("--batch", type=int, default=512, help="samples per half batch")
+    parser.add_argument("--lr", type=float, default=1e-4)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    source = original_file(checkpoint_file(Path(args.path)))
+    recorded = checkpoint.load(source).get("distilled_from")
+    if recorded is not None:
+        print(f"{source} is a distillation of {recorded['source']}: distilling that instead", flush=True)
+        source = Path(recorded["source"])
+    out = args.out or source.with_name(DISTILLED_FILE)
+    envs = args.env or ["sim2real", "stress"]
+    teacher = load_checkpoint_actor(source, make_env(compose_config([f"env={envs[0]}"]), batch_size=(1,), seed=0))
+    # Each student fits one draw of rescues; their average keeps what the draws share (one student's lift
+    # varies with its draw by several points, BENCHMARKS.md).
+    students = [distil(teacher, envs, seed, args) for seed in args.seed]
     payload = checkpoint.load(source)
-    payload["actor"] = {key: value.detach().clone() for key, value in student.state_dict().items()}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    checkpoint.atomic_save(payload, args.out)
-    print(f"wrote {args.out}")
+    payload["actor"] = {key: torch.stack([student[key] for student in students]).mean(0) for key in students[0]}
+    settings = ("episodes", "seed", "population", "iterations", "knot_steps", "std", "updates", "batch", "lr")
+    payload["distilled_from"] = {"source": str(source), "env": envs} | {name: getattr(args, name) for name in settings}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    checkpoint.atomic_save(payload, out)
+    print(f"wrote {out}")
+
+
+def original_file(path: Path) -> Path:
+    """The run's own file that `path` copies where it is the selection's `selected.pt` (so the record names a
+    file no later selection overwrites), else `path`."""
+    if path.name != SELECTED_FILE:
+        return path
+    weights = checkpoint.load(path)["actor"]
+    for name in (*AVERAGED_FILES, AVERAGE_FILE, DISTILLED_FILE):
+        other = path.with_name(name)
+        if other.is_file():
+            theirs = checkpoint.load(other)["actor"]
+            if theirs.keys() == weights.keys() and all(torch.equal(weights[k], theirs[k]) for k in weights):
+                return other
+    return path
 
 
 def _every_fourth(trajectories: Trajectories) -> Trajectories:

@@ -7,7 +7,9 @@ seed's candidates of a run (a vectorized run's `seed_<n>/` directories, or one r
 
 - `best.pt` and `actor.pt` (the final actor), both the run's Polyak-averaged actor;
 - `average.pt`, the uniform weight average of those two (a two-point stochastic weight average; written
-  into the run directory, so rip-eval and rip-export can read it like any other checkpoint).
+  into the run directory, so rip-eval and rip-export can read it like any other checkpoint);
+- `distilled.pt` where `benchmarks/distil_rescues.py` wrote one: an actor above refined on the swing-ups a
+  search rescued for it (docs/evaluation.md), judged like the rest, so it ships only where it is better.
 
 Each candidate runs `episodes` resets of every `SCORED_CONDITIONS` condition drawn with `seed` (the goal's
 own table uses seed 0: pick another seed so the table stays an unbiased report). A candidate below
@@ -35,6 +37,7 @@ SELECTION_FILE = "selection.json"
 SELECTED_FILE = "selected.pt"
 AVERAGE_FILE = "average.pt"
 AVERAGED_FILES = ("best.pt", "actor.pt")
+DISTILLED_FILE = "distilled.pt"
 # The conditions a candidate is ranked by (rip-eval overrides), and the gate it must pass first.
 SCORED_CONDITIONS: dict[str, list[str]] = {"realistic": ["env=sim2real"], "stress": ["env=stress"]}
 NOMINAL_CONDITION: list[str] = ["env=default"]
@@ -86,6 +89,8 @@ def candidates(run_dir: Path) -> list[Path]:
     if len(present) == len(AVERAGED_FILES):
         checkpoint.atomic_save(average_actor_files(present), run_dir / AVERAGE_FILE)
         present.append(run_dir / AVERAGE_FILE)
+    if (run_dir / DISTILLED_FILE).is_file():
+        present.append(run_dir / DISTILLED_FILE)
     return present
 
 

@@ -11,6 +11,7 @@ import torch
 
 from rip_torchrl.evaluation.selection import (
     AVERAGE_FILE,
+    DISTILLED_FILE,
     SELECTED_FILE,
     SELECTION_FILE,
     SelectionError,
@@ -48,6 +49,12 @@ def test_a_run_with_one_actor_file_has_no_average(tiny_training_run, tmp_path):
     run = _run_with(tmp_path / "run", tiny_training_run, ("actor.pt",))
     assert candidates(run) == [run / "actor.pt"]
     assert not (run / AVERAGE_FILE).exists()
+
+
+def test_a_distilled_actor_beside_them_is_one_more_candidate(tiny_training_run, tmp_path):
+    run = _run_with(tmp_path / "run", tiny_training_run, ("best.pt", "actor.pt"))
+    shutil.copyfile(run / "actor.pt", run / DISTILLED_FILE)
+    assert [path.name for path in candidates(run)] == ["best.pt", "actor.pt", AVERAGE_FILE, DISTILLED_FILE]
 
 
 def test_actors_of_different_networks_are_not_averaged(tiny_training_run, tmp_path):
