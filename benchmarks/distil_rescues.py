@@ -80,10 +80,13 @@ def distillation_data(env_name: str, actor_policy, seed: int, args) -> tuple[tor
             torch.cat(anchor))  # fmt: skip
 
 
-def distil(teacher, envs: list[str], seed: int, args) -> dict[str, torch.Tensor]:
-    """The weights of a copy of `teacher` (an ActorPolicy) fitted to the rescues of `envs`' resets drawn with
+def distil(source: Path, envs: list[str], seed: int, args) -> dict[str, torch.Tensor]:
+    """The weights of a copy of actor file `source`'s actor fitted to the rescues of `envs`' resets drawn with
     `seed` and anchored to itself elsewhere (this module's docstring, steps 1-4)."""
-    torch.manual_seed(0)  # the search's and the batches' draws: each seed's student independent of the others
+    # Every student starts from the same generator state (the search's and the batches' draws), so each is
+    # what a process of its own seed alone would write, whatever the other seeds.
+    torch.manual_seed(0)
+    teacher = load_checkpoint_actor(source, make_env(compose_config([f"env={envs[0]}"]), batch_size=(1,), seed=0))
     pieces = [distillation_data(name, teacher, seed, args) for name in envs]
     rescued_obs = torch.cat([piece[0] for piece in pieces])
     rescued_act = torch.cat([piece[1] for piece in pieces]).unsqueeze(-1)
@@ -135,10 +138,9 @@ def main() -> None:
         source = Path(recorded["source"])
     out = args.out or source.with_name(DISTILLED_FILE)
     envs = args.env or ["sim2real", "stress"]
-    teacher = load_checkpoint_actor(source, make_env(compose_config([f"env={envs[0]}"]), batch_size=(1,), seed=0))
     # Each student fits one draw of rescues; their average keeps what the draws share (one student's lift
     # varies with its draw by several points, BENCHMARKS.md).
-    students = [distil(teacher, envs, seed, args) for seed in args.seed]
+    students = [distil(source, envs, seed, args) for seed in args.seed]
     payload = checkpoint.load(source)
     payload["actor"] = {key: torch.stack([student[key] for student in students]).mean(0) for key in students[0]}
     settings = ("episodes", "seed", "population", "iterations", "knot_steps", "std", "updates", "batch", "lr")
