@@ -4,7 +4,8 @@
     python benchmarks/select_reference.py export/reference/training_run --selected # print the selected file
 
 `rip_torchrl.evaluation.selection` says how: every seed's best.pt, final actor.pt, their weight average and,
-where distil_rescues.py wrote one, distilled.pt, judged on `--episodes` resets per condition drawn with `--seed` (not 0, the seed of the README's table).
+where distil_rescues.py wrote one, distilled.pt, judged on `--episodes` resets per condition drawn with
+`--seed` (not 0, the seed of the README's table).
 """
 
 from __future__ import annotations
