@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import argparse
 import copy
+import dataclasses
+import sys
 from pathlib import Path
 
 import torch
@@ -34,6 +36,7 @@ from tensordict import TensorDict
 
 from rip_torchrl.config import compose_config
 from rip_torchrl.envs.factory import make_env
+from rip_torchrl.errors import RipError
 from rip_torchrl.evaluation.policies import checkpoint_file, load_checkpoint_actor
 from rip_torchrl.evaluation.rollout import Trajectories, run_episodes
 from rip_torchrl.evaluation.selection import AVERAGE_FILE, AVERAGED_FILES, DISTILLED_FILE, SELECTED_FILE
@@ -56,9 +59,7 @@ def distillation_data(env_name: str, actor_policy, seed: int, args) -> tuple[tor
     anchor = [own.observations[success][own.valid[success, :-1]]]
     rescued_observations, rescued_actions = [], []
     if len(kept):
-        subset = type(failures)(failures.rows[kept], failures.initial[kept],
-                                type(failures.coefficients)(*(v[kept] for v in failures.coefficients)),
-                                failures.latency[kept], failures.offsets[kept])  # fmt: skip
+        subset = failures.subset(kept)
         # Four copies of each, keeping the first: a row in the tail of a batch that is no multiple of the SIMD
         # width (4 doubles) is rounded otherwise, and a marginal swing-up is chaotic enough to turn on that.
         replay_env = replica_env(cfg, env, subset, 4)
@@ -131,6 +132,14 @@ def main() -> None:
     parser.add_argument("--lr", type=float, default=1e-4)
     args = parser.parse_args()
     torch.set_num_threads(1)
+    try:
+        write_distilled(args)
+    except RipError as error:
+        sys.exit(f"distil_rescues: {error}")
+
+
+def write_distilled(args: argparse.Namespace) -> None:
+    """Steps 1-5 of this module's docstring with the command line's settings."""
     source = original_file(checkpoint_file(Path(args.path)))
     recorded = checkpoint.load(source).get("distilled_from")
     if recorded is not None:
@@ -155,7 +164,9 @@ def original_file(path: Path) -> Path:
     file no later selection overwrites), else `path`."""
     if path.name != SELECTED_FILE:
         return path
-    weights = checkpoint.load(path)["actor"]
+    weights = checkpoint.load(path).get("actor")
+    if weights is None:
+        return path  # not an actor file: load_checkpoint_actor names the problem
     for name in (*AVERAGED_FILES, AVERAGE_FILE, DISTILLED_FILE):
         other = path.with_name(name)
         if other.is_file():
@@ -167,9 +178,9 @@ def original_file(path: Path) -> Path:
 
 def _every_fourth(trajectories: Trajectories) -> Trajectories:
     """Rows 0, 4, 8, ... of `trajectories` (one of each four copies)."""
-    fields = {name: getattr(trajectories, name) for name in ("states", "observations", "actions", "voltages",
-                                                            "valid", "terminated", "rewards")}  # fmt: skip
-    return Trajectories(trajectories.period, **{name: value[::4] for name, value in fields.items()})
+    rows = {field.name: getattr(trajectories, field.name) for field in dataclasses.fields(trajectories)}
+    return Trajectories(**{name: value[::4] if isinstance(value, torch.Tensor) else value
+                           for name, value in rows.items()})  # fmt: skip
 
 
 def _as_td(observation: torch.Tensor) -> TensorDict:

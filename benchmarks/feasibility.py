@@ -78,6 +78,11 @@ class Failures:
     latency: torch.Tensor
     offsets: torch.Tensor  # [F, len(PHYSICAL_KEYS)]: each parameter's relative offset from nominal
 
+    def subset(self, index: torch.Tensor) -> Failures:
+        """The failures at `index` (into these rows)."""
+        return Failures(self.rows[index], self.initial[index], Coefficients(*(v[index] for v in self.coefficients)),
+                        self.latency[index], self.offsets[index])  # fmt: skip
+
 
 def failures_of(env, success: torch.Tensor, seed: int) -> Failures:
     """The resets of `env` drawn with `seed` where `success` is False."""
