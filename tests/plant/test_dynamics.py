@@ -196,11 +196,11 @@ class TestMotorModels:
             Simulator(qube_plant, substeps=4, motor_model="dynamic")
 
     def test_quasi_static_qube_matches_fully_resolved_current(self, qube_plant):
-        # The QUBE's 0.14 ms L/R: integrating the current with 25 us substeps
-        # (stable, accurate) agrees with the quasi-static model at 1.25 ms.
+        # The QUBE's 0.14 ms L/R: integrating the current with 100 us substeps (stable, and resolved: 25 us
+        # substeps give the same gap to 1e-11) agrees with the quasi-static model at 1.25 ms.
         state = torch.tensor([0.1, 3.0, 0.0, 0.0, 0.0], dtype=f64)
         voltage = torch.tensor(3.0, dtype=f64)
-        resolved = _simulate(qube_plant, state, voltage, 1.0, substeps=200, motor_model="dynamic")
+        resolved = _simulate(qube_plant, state, voltage, 1.0, substeps=50, motor_model="dynamic")
         quasi = _simulate(qube_plant, state, voltage, 1.0, substeps=4, motor_model="quasi_static")
         scale = resolved[:, :4].abs().amax(dim=0)
         gap = ((resolved[:, :4] - quasi[:, :4]).abs().amax(dim=0) / scale).max().item()

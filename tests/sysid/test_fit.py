@@ -40,7 +40,8 @@ def test_parameters_that_move_together_are_named_and_one_keeps_its_prior(prior, 
     free = ("arm.inertia", "pendulum.inertia", "pendulum.damping", "motor.resistance", "motor.inductance",
             "motor.torque_constant", "motor.back_emf_constant", "arm.damping")  # fmt: skip
     model = PlantModel(prior.replace(**{"motor.resistance": prior.motor.resistance * 1.2}), free, PERIOD)
-    result = fit(model, windows, resolution, PERIOD, FitSettings(fix_order=("motor.resistance",)))
+    # 15 iterations per fit (the default 50 crawl along the undetermined directions for the same answer)
+    result = fit(model, windows, resolution, PERIOD, FitSettings(max_iterations=15, fix_order=("motor.resistance",)))
     assert "motor.resistance" in result.kept_prior
     current_scale = [d for d in result.undetermined if {"motor.resistance", "motor.inductance",
                                                          "motor.torque_constant"} <= set(d.weights)]  # fmt: skip
