@@ -93,7 +93,8 @@ def test_arm_coast_down_time_constant_quasi_static(seed_plant):
 def test_rk4_error_falls_sixteenfold_when_substep_halves(seed_plant):
     state = torch.tensor([0.2, 2.5, 1.0, 2.0, 0.1], dtype=f64)
     voltage = torch.tensor(12.0, dtype=f64)
-    reference = _simulate(seed_plant, state, voltage, 0.5, substeps=256)[-1]
+    # 64 substeps: its own error is 16^-4 of the 4-substep one's (the ratios agree with 256 substeps' to 1e-3)
+    reference = _simulate(seed_plant, state, voltage, 0.5, substeps=64)[-1]
     errors = [(_simulate(seed_plant, state, voltage, 0.5, substeps=n)[-1] - reference).norm().item() for n in (1, 2, 4)]
     ratios = [errors[0] / errors[1], errors[1] / errors[2]]
     print(f"RK4 errors at 1, 2, 4 substeps: {errors}, ratios {ratios}")
