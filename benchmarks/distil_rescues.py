@@ -54,7 +54,7 @@ def distillation_data(env_name: str, actor_policy, seed: int, args) -> tuple[tor
     failures = failures_of(env, success, seed)
     print(f"{env_name}: the actor holds {int(success.sum())} of {args.episodes}", flush=True)
     result = search_residuals(cfg, env, actor_policy, failures, args.population, args.iterations,
-                              args.knot_steps, args.std)  # fmt: skip
+                              args.knot_steps, args.std, args.keep)  # fmt: skip
     kept = result.rescued.nonzero().flatten()
     anchor = [own.observations[success][own.valid[success, :-1]]]
     rescued_observations, rescued_actions = [], []
@@ -127,6 +127,8 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=12)
     parser.add_argument("--knot-steps", type=int, default=10)
     parser.add_argument("--std", type=float, default=0.5)
+    parser.add_argument("--keep", choices=("best", "smallest"), default="best",
+                        help="each rescue's residual: the best-scoring successful one or the smallest")  # fmt: skip
     parser.add_argument("--updates", type=int, default=3000)
     parser.add_argument("--batch", type=int, default=512, help="samples per half batch")
     parser.add_argument("--lr", type=float, default=1e-4)
@@ -152,7 +154,7 @@ def write_distilled(args: argparse.Namespace) -> None:
     students = [distil(source, envs, seed, args) for seed in args.seed]
     payload = checkpoint.load(source)
     payload["actor"] = {key: torch.stack([student[key] for student in students]).mean(0) for key in students[0]}
-    settings = ("episodes", "seed", "population", "iterations", "knot_steps", "std", "updates", "batch", "lr")
+    settings = ("episodes", "seed", "population", "iterations", "knot_steps", "std", "keep", "updates", "batch", "lr")
     payload["distilled_from"] = {"source": str(source), "env": envs} | {name: getattr(args, name) for name in settings}
     out.parent.mkdir(parents=True, exist_ok=True)
     checkpoint.atomic_save(payload, out)

@@ -132,8 +132,9 @@ class SearchResult:
 
 
 def search_residuals(cfg, env, policy, failures: Failures, population: int, iterations: int,
-                     knot_steps: int, std: float) -> SearchResult:  # fmt: skip
-    """The cross-entropy search of this module's docstring on every failure at once."""
+                     knot_steps: int, std: float, keep: str = "best") -> SearchResult:  # fmt: skip
+    """The cross-entropy search of this module's docstring on every failure at once. `keep`: which successful
+    residual each rescued failure keeps, the best-scoring ("best") or the smallest RMS ("smallest")."""
     e, p = len(failures.rows), population
     search = replica_env(cfg, env, failures, p)
     knots = -(-env.base_env.max_steps // knot_steps)
@@ -153,8 +154,9 @@ def search_residuals(cfg, env, policy, failures: Failures, population: int, iter
         scores = score(trajectories).reshape(e, p)
         success = trajectories.metrics()["success"].reshape(e, p)
         rescued |= success.any(1)
-        # The residual to keep: the best successful candidate so far, else the best-scoring one.
-        ranked = scores + 1e6 * success.to(scores.dtype)
+        # The residual to keep: the best (or smallest) successful candidate so far, else the best-scoring one.
+        merit = -residual.pow(2).mean(-1) if keep == "smallest" else scores
+        ranked = torch.where(success, 1e6 + merit, scores - 1e6)
         candidate_best, candidate = ranked.max(1)
         better = candidate_best > best_rescue
         best_rescue = torch.where(better, candidate_best, best_rescue)
