@@ -93,7 +93,9 @@ def test_arm_limit_fault_latches_with_zero_volts(stm32, plant_env, capsys):
 
 def test_a_silent_host_faults_a_supervised_run(stm32):
     assert stm32.link.command(Command.ARM).accepted
-    report = stm32.link.wait_for(FaultReport, timeout=20.0)
+    # 100 ms of guest time; QEMU's instruction-counted clock lags the wall's on a loaded machine (20 s did not
+    # suffice beside a training run), so the wait only guards against a hang, as the QEMU board's test does.
+    report = stm32.link.wait_for(FaultReport, timeout=120.0)
     assert report.faults == Fault.LINK_LOSS
     assert stm32.link.command(Command.PING).state == State.FAULT
 
