@@ -13,8 +13,8 @@ seed's candidates of a run (a vectorized run's `seed_<n>/` directories, or one r
 
 Each candidate runs `episodes` resets of every `SCORED_CONDITIONS` condition drawn with `seed` (the goal's
 own table uses seed 0: pick another seed so the table stays an unbiased report). A candidate below
-`min_nominal_success` with ideal sensors on the nominal plant is out; the rest are ranked by the mean success
-over the scored conditions, then by the realistic model's. The winner is copied to `selected.pt` in its run
+`min_nominal_success` with ideal sensors on the nominal plant is out (and not flown further); the rest are
+ranked by the mean success over the scored conditions, then by the realistic model's. The winner is copied to `selected.pt` in its run
 directory and everything is recorded in the run's `selection.json`.
 """
 
@@ -53,11 +53,11 @@ class Judged:
 
     path: str
     nominal: float
-    scored: dict[str, float]
+    scored: dict[str, float]  # empty for a candidate below the nominal gate: it is not flown on them
 
     @property
-    def score(self) -> float:
-        return sum(self.scored.values()) / len(self.scored)
+    def score(self) -> float | None:
+        return sum(self.scored.values()) / len(self.scored) if self.scored else None
 
 
 def seed_run_directories(run: Path) -> list[Path]:
@@ -100,11 +100,15 @@ def success_rate(path: Path, overrides: Sequence[str], episodes: int, seed: int,
     return summarize(run)["success"]["rate"]
 
 
-def judge(path: Path, episodes: int, seed: int, plant: str) -> Judged:
+def judge(path: Path, episodes: int, seed: int, plant: str, min_nominal_success: float) -> Judged:
+    """The nominal gate first; only a candidate that passes it is flown on the scored conditions."""
+    nominal = success_rate(path, NOMINAL_CONDITION, episodes, seed, plant)
+    if nominal < min_nominal_success:
+        return Judged(str(path), nominal, {})
     scored = {
         name: success_rate(path, overrides, episodes, seed, plant) for name, overrides in SCORED_CONDITIONS.items()
     }
-    return Judged(str(path), success_rate(path, NOMINAL_CONDITION, episodes, seed, plant), scored)
+    return Judged(str(path), nominal, scored)
 
 
 def select_actor(
@@ -121,10 +125,10 @@ def select_actor(
     judged = []
     for run_dir in seed_run_directories(run):
         for path in candidates(run_dir):
-            judged.append(judge(path, episodes, seed, plant))
+            judged.append(judge(path, episodes, seed, plant, min_nominal_success))
             scores = ", ".join(f"{name} {100 * rate:.1f} %" for name, rate in judged[-1].scored.items())
-            progress(f"{path}: nominal {100 * judged[-1].nominal:.1f} %, {scores}")
-    eligible = [entry for entry in judged if entry.nominal >= min_nominal_success]
+            progress(f"{path}: nominal {100 * judged[-1].nominal:.1f} %, {scores or 'below the gate: out'}")
+    eligible = [entry for entry in judged if entry.scored]
     if not eligible:
         raise SelectionError(f"{run}: no candidate reaches {100 * min_nominal_success:.0f} % success with ideal "
                              f"sensors on the nominal plant ({len(judged)} judged)")  # fmt: skip

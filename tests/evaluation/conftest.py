@@ -4,6 +4,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.conftest import built_once
 from tests.rl.test_train import TINY
 
 
@@ -13,12 +14,15 @@ def run_eval(run_dir: Path, *overrides: str, timeout: float = 300) -> subprocess
     return subprocess.run(command, capture_output=True, text=True, timeout=timeout)
 
 
-@pytest.fixture(scope="session")
-def tiny_training_run(tmp_path_factory) -> Path:
-    """A finished `rip-train` run of 384 frames on 0.25 s episodes, so it logs episode returns."""
-    run_dir = tmp_path_factory.mktemp("tiny_training_run")
+def _train_tiny_run(run_dir: Path) -> None:
     command = [sys.executable, "-m", "rip_torchrl.train", *TINY, "train.max_frames=384", "env.episode_time=0.25",
                f"hydra.run.dir={run_dir}"]  # fmt: skip
     result = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-3000:]
-    return run_dir
+
+
+@pytest.fixture(scope="session")
+def tiny_training_run(tmp_path_factory) -> Path:
+    """A finished `rip-train` run of 384 frames on 0.25 s episodes, so it logs episode returns (tests copy what
+    they change)."""
+    return built_once(tmp_path_factory, "tiny_training_run", _train_tiny_run)

@@ -90,8 +90,11 @@ def test_the_selection_ships_the_robust_actor_and_gates_out_one_that_cannot_bala
     record = json.loads((tmp_path / SELECTION_FILE).read_text())
     assert record["seed"] == 1 and record["episodes"] == 4
     by_path = {Path(entry["path"]).parent.name: entry for entry in record["candidates"]}
+    # below the nominal gate it cannot be selected, so it is not flown on the scored conditions at all
     assert by_path["seed_0"]["nominal"] == 0.0
+    assert by_path["seed_0"]["scored"] == {} and by_path["seed_0"]["score"] is None
     assert by_path["seed_1"]["nominal"] == 1.0 and by_path["seed_1"]["score"] > 0.0
+    assert set(by_path["seed_1"]["scored"]) == {"realistic", "stress"}
 
 
 def test_no_candidate_that_balances_is_one_clear_error(tiny_training_run, tmp_path):

@@ -22,8 +22,10 @@ from rip_torchrl.resources import PLANT_CONFIG_DIR, REFERENCE_POLICY_DIR
 from rip_torchrl.rl import checkpoint
 from rip_torchrl.rl.agents import AlgoConfig, make_actor, make_critic, make_loss
 from rip_torchrl.train import evaluate, make_training_env
+from tests.conftest import built_once
 
 NO_PLOTS = ["plots.trajectories=false", "plots.animation=false"]
+TINY_UPDATES_PER_FRAME = 0.25
 TINY = [
     "collector.num_envs=4",
     "collector.frames_per_batch=32",
@@ -33,13 +35,16 @@ TINY = [
     "train.eval_episodes=2",
     "train.checkpoint_every_frames=128",
     "logger.log_every_frames=64",
-    # 200-step episodes: each evaluation (2 episodes) costs a fifth of the default 5 s, and nothing here
+    # 100-step episodes: each evaluation (2 episodes) costs a tenth of the default 5 s, and nothing here
     # depends on the episode's length
-    "env.episode_time=1.0",
+    "env.episode_time=0.5",
     # the compiled update is checked against eager in test_update.py, the compiled env step in
     # tests/envs/test_rotary_pendulum_env.py; here they would only add compile time
     "train.compile_update=false",
     "collector.compile_dynamics=false",
+    # an eighth of the default's gradient steps: every run here still updates its actor and critics (nothing
+    # here asserts learning), and the eager TD3 step is what makes these runs slow
+    f"collector.updates_per_frame={TINY_UPDATES_PER_FRAME}",
 ]
 
 
@@ -170,8 +175,7 @@ def test_a_killed_run_resumes_its_counters_logs_each_step_once_and_evaluates_on_
     assert "stopped: reached max_frames = 1280" in result.stdout
     resumed = checkpoint.load(tmp_path / "last.pt")["progress"]
     assert resumed["frames"] == 1280
-    updates_per_frame = compose_config().collector.updates_per_frame
-    assert resumed["updates"] == saved["updates"] + round((1280 - saved["frames"]) * updates_per_frame)
+    assert resumed["updates"] == saved["updates"] + round((1280 - saved["frames"]) * TINY_UPDATES_PER_FRAME)
     for name, steps in _csv_steps(tmp_path).items():
         assert steps == sorted(set(steps)), f"{name}: {steps}"
     assert _csv_steps(tmp_path)["logs/scalars/eval/return.csv"] == [256, 512, 768, 1024, 1280]
@@ -320,13 +324,12 @@ def test_vectorized_seeds_learn_side_by_side_and_resume_as_one_run(tmp_path):
     assert not torch.equal(_tensors(saved[3]["actor"])[0], _tensors(saved[4]["actor"])[0])
     result = _run(tmp_path, f"resume={tmp_path}", "train.max_frames=224")
     assert result.returncode == 0, result.stderr[-3000:]
-    updates_per_frame = compose_config().collector.updates_per_frame
     env = make_env(compose_config(), batch_size=(2,))
     for seed in (3, 4):
         seed_dir = tmp_path / f"seed_{seed}"
         resumed = checkpoint.load(seed_dir / "last.pt")["progress"]
         assert resumed["frames"] == 224
-        assert resumed["updates"] == saved[seed]["progress"]["updates"] + round(64 * updates_per_frame)
+        assert resumed["updates"] == saved[seed]["progress"]["updates"] + round(64 * TINY_UPDATES_PER_FRAME)
         for name, steps in _csv_steps(seed_dir).items():
             assert steps == sorted(set(steps)), f"{name}: {steps}"
         assert load_policy("checkpoint", seed_dir / "actor.pt", env) is not None
@@ -359,13 +362,15 @@ def _prefixed(state: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Te
     return {key[len(prefix) :]: value for key, value in state.items() if key.startswith(prefix)}
 
 
+def _train_source_run(source: Path) -> None:
+    result = _run(source, "train.max_frames=384")
+    assert result.returncode == 0, result.stderr[-3000:]
+
+
 @pytest.fixture(scope="module")
 def source_run(tmp_path_factory) -> Path:
     """One finished 384-frame run that the init_from tests start from (they only read it)."""
-    source = tmp_path_factory.mktemp("init_from") / "source"
-    result = _run(source, "train.max_frames=384")
-    assert result.returncode == 0, result.stderr[-3000:]
-    return source
+    return built_once(tmp_path_factory, "init_from/source", _train_source_run)
 
 
 def test_init_from_a_run_starts_a_new_run_from_every_piece_of_its_agent(tmp_path, source_run):
