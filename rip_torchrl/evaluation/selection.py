@@ -14,8 +14,8 @@ seed's candidates of a run (a vectorized run's `seed_<n>/` directories, or one r
 Each candidate runs `episodes` resets of every `SCORED_CONDITIONS` condition drawn with `seed` (the goal's
 own table uses seed 0: pick another seed so the table stays an unbiased report). A candidate below
 `min_nominal_success` with ideal sensors on the nominal plant is out (and not flown further); the rest are
-ranked by the mean success over the scored conditions, then by the realistic model's. The winner is copied to `selected.pt` in its run
-directory and everything is recorded in the run's `selection.json`.
+ranked by the mean success over the scored conditions, then by the realistic model's. The winner is copied
+to `selected.pt` in its run directory and everything is recorded in the run's `selection.json`.
 """
 
 from __future__ import annotations
