@@ -61,6 +61,7 @@ from rip_torchrl.rl.settings import CollectorConfig, Settings
 from rip_torchrl.rl.stacked import StackedTD3
 from rip_torchrl.rl.tracking import LOG_DIR_NAME, RunLogger, make_logger
 from rip_torchrl.task.reset import UprightCurriculum
+from rip_torchrl.task.symmetry import mirror_fraction
 
 # What the losses read; everything else the env emits stays out of the buffer.
 TRANSITION_KEYS = (
@@ -347,7 +348,8 @@ class SeedRun:
         if self.progress.frames < self.settings.collector.init_random_frames or updates == 0:
             return None
         batch_size = self.settings.replay_buffer.batch_size
-        return self.buffer.sample(updates * batch_size).reshape(updates, batch_size)
+        sample = self.buffer.sample(updates * batch_size).reshape(updates, batch_size)
+        return mirror_fraction(sample, self.settings.replay_buffer.mirror_fraction)
 
     @property
     def evaluation_seed(self) -> int:

@@ -84,11 +84,14 @@ class ReplayBufferConfig:
     capacity: int
     batch_size: int
     n_steps: int  # n-step returns (1: the one-step TD target of eq. 9)
+    mirror_fraction: float = 0.0  # of each mini-batch mirrored (rip_torchrl/task/symmetry.py); 0 = none
 
     def __post_init__(self) -> None:
         for name in ("batch_size", "n_steps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} = {getattr(self, name)}: expected an integer >= 1")
+        if not 0.0 <= self.mirror_fraction <= 1.0:
+            raise ValueError(f"mirror_fraction = {self.mirror_fraction}: expected a fraction in [0, 1]")
         if self.capacity < self.batch_size:
             raise ValueError(f"capacity = {self.capacity}: must hold at least one batch ({self.batch_size})")
 
