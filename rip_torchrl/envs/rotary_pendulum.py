@@ -12,7 +12,7 @@ Keys (each with the env's batch dims in front):
 - `action_queue` [delay]: actions waiting to be applied (action delay only);
 - `applied_action` [1]: the action the amplifier applied at the end of the last period (latency only);
 - `privileged` [PRIVILEGED_DIM]: what a critic may know and the actor may not (asymmetric actor-critic):
-  the true state as [sin theta, cos theta, dtheta, sin phi, cos phi, dphi, current] [7], the episode's
+  the true state as `TRUE_STATE_KEYS` [sin theta, cos theta, dtheta, sin phi, cos phi, dphi, current], the episode's
   parameters as physical / nominal - 1 [len(PHYSICAL_KEYS)], and its latency as a fraction of the period [1];
 - `curriculum_start` [1] bool: the episode's initial state came from a training curriculum
   (`task.reset.UprightCurriculum`), not the seed's reset; written at reset, the same every step after.
@@ -46,7 +46,17 @@ from rip_torchrl.task.reward import RewardWeights, SwingUpReward
 
 Drawn = TypeVar("Drawn", torch.Tensor, tuple[torch.Tensor, ...])  # what `_blockwise` concatenates
 MEASURED_KEYS = ("arm_angle", "pendulum_angle", "arm_velocity", "pendulum_velocity")
-PRIVILEGED_DIM = 7 + len(PHYSICAL_KEYS) + 1
+# The true state at the front of `privileged`, in order.
+TRUE_STATE_KEYS = (
+    "sin_arm_angle",
+    "cos_arm_angle",
+    "arm_velocity",
+    "sin_pendulum_angle",
+    "cos_pendulum_angle",
+    "pendulum_velocity",
+    "current",
+)
+PRIVILEGED_DIM = len(TRUE_STATE_KEYS) + len(PHYSICAL_KEYS) + 1
 
 
 class RotaryPendulumEnv(EnvBase):
@@ -282,7 +292,7 @@ class RotaryPendulumEnv(EnvBase):
         offsets = offsets.expand(*state.shape[:-1], -1)
         latency = (latency.to(state.dtype) / self.simulator.substeps).expand(state.shape[:-1]).unsqueeze(-1)
         theta, phi, dtheta, dphi, current = state.unsqueeze(-1).unbind(-2)
-        true_state = (theta.sin(), theta.cos(), dtheta, phi.sin(), phi.cos(), dphi, current)
+        true_state = (theta.sin(), theta.cos(), dtheta, phi.sin(), phi.cos(), dphi, current)  # TRUE_STATE_KEYS
         return torch.cat((*true_state, offsets, latency), dim=-1)
 
     def _initial_outputs(self, state: torch.Tensor, mask: torch.Tensor | None) -> dict[str, torch.Tensor]:

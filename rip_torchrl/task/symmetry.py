@@ -14,16 +14,16 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDictBase
 
+from rip_torchrl.envs.rotary_pendulum import TRUE_STATE_KEYS
 from rip_torchrl.interface.observation import OBSERVATION_KEYS
 
-# Entries of eq. 16 that change sign under the mirror (the cosines do not).
-ODD_OBSERVATION_KEYS = frozenset(
-    ("sin_arm_angle", "arm_velocity", "sin_pendulum_angle", "pendulum_velocity", "previous_action")
+# Quantities that change sign under the mirror (the cosines do not).
+ODD_KEYS = frozenset(
+    ("sin_arm_angle", "arm_velocity", "sin_pendulum_angle", "pendulum_velocity", "previous_action", "current")
 )
-OBSERVATION_MIRROR = tuple(-1.0 if key in ODD_OBSERVATION_KEYS else 1.0 for key in OBSERVATION_KEYS)
-# The env's `privileged` key: the true state [sin theta, cos theta, dtheta, sin phi, cos phi, dphi, current]
-# (rotary_pendulum.py), then parameter offsets and the latency, which the mirror keeps.
-TRUE_STATE_MIRROR = (-1.0, 1.0, -1.0, -1.0, 1.0, -1.0, -1.0)
+OBSERVATION_MIRROR = tuple(-1.0 if key in ODD_KEYS else 1.0 for key in OBSERVATION_KEYS)
+# The env's `privileged` key: the true state, then parameter offsets and the latency, which the mirror keeps.
+TRUE_STATE_MIRROR = tuple(-1.0 if key in ODD_KEYS else 1.0 for key in TRUE_STATE_KEYS)
 
 
 def _signs(width: int, leading: tuple[float, ...], dtype: torch.dtype) -> torch.Tensor:
