@@ -8,7 +8,7 @@ from torchrl.envs import check_env_specs
 
 from rip_torchrl.config import compose_config
 from rip_torchrl.envs.factory import make_base_env, make_env
-from rip_torchrl.envs.rotary_pendulum import PRIVILEGED_DIM
+from rip_torchrl.envs.rotary_pendulum import PRIVILEGED_DIM, TRUE_STATE_KEYS
 from rip_torchrl.interface.observation import OBSERVATION_KEYS
 from rip_torchrl.plant.dynamics import PHYSICAL_KEYS
 from rip_torchrl.plant.simulator import rk4_advance
@@ -306,10 +306,11 @@ def test_privileged_holds_the_true_state_parameters_and_latency():
     assert privileged.shape == (32, PRIVILEGED_DIM)
     theta, phi = state[:, 0], state[:, 1]
     expected = torch.stack((theta.sin(), theta.cos(), state[:, 2], phi.sin(), phi.cos(), state[:, 3], state[:, 4]), -1)
-    torch.testing.assert_close(privileged[:, :7], expected)
+    width = len(TRUE_STATE_KEYS)
+    torch.testing.assert_close(privileged[:, :width], expected)
     nominal = make_base_env(compose_config(["env=default"]), batch_size=(1,)).coefficients
-    mass_offset = privileged[:, 7 + PHYSICAL_KEYS.index("pendulum.mass")]
+    mass_offset = privileged[:, width + PHYSICAL_KEYS.index("pendulum.mass")]
     torch.testing.assert_close(env.coefficients.coupling / nominal.coupling, (1 + mass_offset) * (
-        1 + privileged[:, 7 + PHYSICAL_KEYS.index("pendulum.com")]) * (
-        1 + privileged[:, 7 + PHYSICAL_KEYS.index("arm.length")]), rtol=1e-5, atol=1e-6)  # fmt: skip
-    assert privileged[:, 7 + PHYSICAL_KEYS.index("g")].abs().max() == 0  # g is known in the realistic model
+        1 + privileged[:, width + PHYSICAL_KEYS.index("pendulum.com")]) * (
+        1 + privileged[:, width + PHYSICAL_KEYS.index("arm.length")]), rtol=1e-5, atol=1e-6)  # fmt: skip
+    assert privileged[:, width + PHYSICAL_KEYS.index("g")].abs().max() == 0  # g is known in the realistic model
