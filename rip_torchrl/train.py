@@ -59,9 +59,9 @@ from rip_torchrl.rl.run_directory import (
 )
 from rip_torchrl.rl.settings import CollectorConfig, Settings
 from rip_torchrl.rl.stacked import StackedTD3
+from rip_torchrl.rl.symmetry import mirror_fraction
 from rip_torchrl.rl.tracking import LOG_DIR_NAME, RunLogger, make_logger
 from rip_torchrl.task.reset import UprightCurriculum
-from rip_torchrl.task.symmetry import mirror_fraction
 
 # What the losses read; everything else the env emits stays out of the buffer.
 TRANSITION_KEYS = (

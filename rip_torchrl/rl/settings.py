@@ -84,7 +84,7 @@ class ReplayBufferConfig:
     capacity: int
     batch_size: int
     n_steps: int  # n-step returns (1: the one-step TD target of eq. 9)
-    mirror_fraction: float = 0.0  # of each mini-batch mirrored (rip_torchrl/task/symmetry.py); 0 = none
+    mirror_fraction: float = 0.0  # of each mini-batch mirrored (rip_torchrl/rl/symmetry.py); 0 = none
 
     def __post_init__(self) -> None:
         for name in ("batch_size", "n_steps"):

@@ -11,8 +11,8 @@ from rip_torchrl.config import build_dataclass, compose_config
 from rip_torchrl.plant.dynamics import coefficients
 from rip_torchrl.plant.simulator import Simulator
 from rip_torchrl.rl.settings import Settings
+from rip_torchrl.rl.symmetry import OBSERVATION_MIRROR, mirror_fraction, mirror_rows
 from rip_torchrl.task.reward import RewardWeights, SwingUpReward
-from rip_torchrl.task.symmetry import OBSERVATION_MIRROR, mirror_fraction, mirror_rows
 from rip_torchrl.train import make_training_env, transition_keys
 
 STATE_MIRROR = torch.tensor([-1.0, -1.0, -1.0, -1.0, -1.0], dtype=torch.float64)  # theta, phi, rates, current
