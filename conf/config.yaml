@@ -20,8 +20,9 @@ init_from_replay_buffer: false  # also start from that run's replay buffer (last
 train:                     # Table II: max 1000 episodes, window 10, stop at a window mean return
   max_episodes: 1000
   window: 10
-  stop_return: 500.0       # reward=gated and reward=default, where it means what the seed's 860 means on
-                           # reward=seed_scale (450 on reward=balance; docs/reward.md)
+  stop_return: .inf        # the seed's window rule, off: on the realistic model the window reads 500 while the
+                           # evaluation still rises (BENCHMARKS.md). Its value is 500 on reward=gated and
+                           # reward=default, 450 on reward=balance, the seed's 860 on reward=seed_scale (docs/reward.md)
   stop_success_rate: 1.0   # also stop once the deterministic actor succeeds on every evaluation episode
   max_frames: 250000       # a hard cap on environment steps (BENCHMARKS.md: where the realistic model's runs stand)
   eval_every_frames: 10000

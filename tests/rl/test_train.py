@@ -493,6 +493,24 @@ def test_a_run_records_the_frames_of_its_first_evaluation_that_succeeded_every_t
     assert progress.last_eval_success == 1.0
 
 
+def test_a_default_run_goes_on_past_the_seeds_window_return_and_the_paper_preset_stops_there():
+    """The window of 10 training episodes on randomized plants reads 500 while the realistic evaluation still
+    rises (BENCHMARKS.md), so by default only the evaluation, max_episodes and max_frames stop a run."""
+    from rip_torchrl.rl.settings import Settings
+    from rip_torchrl.train import Progress, stop_reason
+
+    progress = Progress(frames=100_000, episodes=200, recent_returns=[900.0] * 10)
+    progress.record_success(0.9)
+    default = Settings.from_config(compose_config())
+    assert stop_reason(default, progress, False, Path("run")) == ""
+    turned_on = Settings.from_config(compose_config(["train.stop_return=500"]))
+    assert stop_reason(turned_on, progress, False, Path("run")).startswith("window mean return 900.0 >= 500")
+    paper = Settings.from_config(compose_config(["+experiment=paper"]))
+    assert stop_reason(paper, progress, False, Path("run")).startswith("window mean return 900.0 >= 860.0")
+    progress.record_success(1.0)
+    assert stop_reason(default, progress, False, Path("run")).startswith("evaluation success rate 1.00")
+
+
 def test_a_sweep_runs_on_submitits_local_launcher_as_on_slurm(tmp_path):
     """The cluster path (README): `hydra/launcher=submitit_slurm` replaces the joblib launcher whole; its local
     twin runs the same job in a submitit subprocess here."""

@@ -1,9 +1,9 @@
 """The reward presets against the stopping rule that goes with them (window mean return, docs/reward.md).
 
 `reward=gated` (the training default) and `reward=default` with `train.stop_return=500`, `reward=balance` with 450,
-and
-`reward=seed_scale` with the seed's own 860: in each, an episode that never swings up scores far below
-the stopping return and a paper-level swing-up (the classical baseline's 2.1 s) above it.
+and `reward=seed_scale` with the seed's own 860: in each, an episode that never swings up scores far below
+the stopping return and a paper-level swing-up (the classical baseline's 2.1 s) above it. The training default
+leaves the window rule off (tests/rl/test_train.py); these are the values a user who turns it on gives it.
 """
 
 import math
@@ -101,7 +101,6 @@ def test_default_crashing_the_arm_costs_more_than_hanging_for_ever():
     assert weights.termination < worst_hanging_step / (1 - gamma)
 
 
-def test_training_defaults_pair_the_gated_reward_with_its_stopping_return():
+def test_training_defaults_train_on_the_gated_reward():
     cfg = compose_config()
-    assert cfg.train.stop_return == STOP_RETURN["gated"]
     assert _weights("gated") == build_dataclass(RewardWeights, cfg.reward, "reward")
