@@ -29,7 +29,7 @@ def main() -> None:
     parser.add_argument("run", type=Path, help="a rip-train run directory, or a vectorized run's top directory")
     parser.add_argument("--episodes", type=int, default=200, help="resets per condition")
     parser.add_argument("--seed", type=int, default=1, help="the resets' seed (the README's table uses 0)")
-    parser.add_argument("--plant", default="seed_rip", help="conf/plant/<name>.yaml")
+    parser.add_argument("--plant", help="conf/plant/<name>.yaml (default: the plant the run trained on)")
     parser.add_argument("--selected", action="store_true", help="print the file an earlier selection chose")
     args = parser.parse_args()
     torch.set_num_threads(1)

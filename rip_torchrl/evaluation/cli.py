@@ -87,9 +87,12 @@ def median_episode(swing_up_time: torch.Tensor) -> int:
 
 def summarize(overrides: Sequence[str]) -> dict[str, dict[str, float]]:
     """rip-eval's aggregates for `overrides` (policy, path, episodes, seed, env, ...), with nothing written:
-    the one evaluation the benchmarks and the shipped actor's selection run per condition."""
+    the one evaluation the benchmarks and the shipped actor's selection run per condition. A checkpoint is
+    flown on the plant its run trained on unless `overrides` choose one, as on rip-eval's command line."""
     cfg = compose_eval_config(overrides)
     settings = EvalConfig.from_config(cfg)
+    if settings.policy == "checkpoint" and settings.path is not None:
+        adopt_the_trained_plant(cfg, Path(settings.path), overrides)
     torch.set_num_threads(settings.threads)
     env = make_env(cfg, batch_size=[settings.episodes], seed=settings.seed)
     trajectories = run_episodes(env, load_policy(settings.policy, settings.path, env), settings.seed)

@@ -32,6 +32,7 @@ from rip_torchrl.evaluation.cli import summarize
 from rip_torchrl.evaluation.files import atomic_path, write_json
 from rip_torchrl.evaluation.policies import PolicyError
 from rip_torchrl.rl import checkpoint
+from rip_torchrl.rl.run_directory import saved_run_config
 
 SELECTION_FILE = "selection.json"
 SELECTED_FILE = "selected.pt"
@@ -94,13 +95,20 @@ def candidates(run_dir: Path) -> list[Path]:
     return present
 
 
-def success_rate(path: Path, overrides: Sequence[str], episodes: int, seed: int, plant: str) -> float:
-    """rip-eval's success rate of checkpoint `path` on `episodes` resets of `overrides` drawn with `seed`."""
-    run = ["policy=checkpoint", f"path={path}", f"episodes={episodes}", f"seed={seed}", f"plant={plant}", *overrides]
-    return summarize(run)["success"]["rate"]
+def trained_plant(run_dir: Path) -> str:
+    """The name of the plant `run_dir`'s saved config trained on (seed_rip for a run that saved none)."""
+    saved = saved_run_config(run_dir)
+    return str(saved[0].plant.get("name", "seed_rip")) if saved is not None and "plant" in saved[0] else "seed_rip"
 
 
-def judge(path: Path, episodes: int, seed: int, plant: str, min_nominal_success: float) -> Judged:
+def success_rate(path: Path, overrides: Sequence[str], episodes: int, seed: int, plant: str | None) -> float:
+    """rip-eval's success rate of checkpoint `path` on `episodes` resets of `overrides` drawn with `seed`, on
+    `plant` (None: rip-eval's own choice, the plant values the run saved)."""
+    run = ["policy=checkpoint", f"path={path}", f"episodes={episodes}", f"seed={seed}", *overrides]
+    return summarize(run + ([f"plant={plant}"] if plant else []))["success"]["rate"]
+
+
+def judge(path: Path, episodes: int, seed: int, plant: str | None, min_nominal_success: float) -> Judged:
     """The nominal gate first; only a candidate that passes it is flown on the scored conditions."""
     nominal = success_rate(path, NOMINAL_CONDITION, episodes, seed, plant)
     if nominal < min_nominal_success:
@@ -115,15 +123,17 @@ def select_actor(
     run: Path,
     episodes: int,
     seed: int,
-    plant: str = "seed_rip",
+    plant: str | None = None,
     min_nominal_success: float = 0.99,
     progress: Callable[[str], None] = print,
 ) -> Path:
-    """Judge every candidate of `run`, copy the best to `selected.pt` beside it, record all in
-    `run/selection.json`; returns the selected file."""
+    """Judge every candidate of `run` on `plant` (by default the plant the run trained on), copy the best to
+    `selected.pt` beside it, record all in `run/selection.json`; returns the selected file."""
     run = Path(run)
+    run_dirs = seed_run_directories(run)
+    judged_on = plant or trained_plant(run_dirs[0])  # a vectorized run's seeds share one config
     judged = []
-    for run_dir in seed_run_directories(run):
+    for run_dir in run_dirs:
         for path in candidates(run_dir):
             judged.append(judge(path, episodes, seed, plant, min_nominal_success))
             scores = ", ".join(f"{name} {100 * rate:.1f} %" for name, rate in judged[-1].scored.items())
@@ -143,7 +153,7 @@ def select_actor(
             "selected_from": winner.path,
             "episodes": episodes,
             "seed": seed,
-            "plant": plant,
+            "plant": judged_on,
             "min_nominal_success": min_nominal_success,
             "conditions": {"nominal": NOMINAL_CONDITION, **SCORED_CONDITIONS},
             "candidates": [asdict(entry) | {"score": entry.score} for entry in judged],

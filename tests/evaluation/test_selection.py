@@ -8,7 +8,9 @@ from pathlib import Path
 
 import pytest
 import torch
+from omegaconf import OmegaConf
 
+from rip_torchrl.config import compose_config
 from rip_torchrl.evaluation.selection import (
     AVERAGE_FILE,
     DISTILLED_FILE,
@@ -102,3 +104,17 @@ def test_no_candidate_that_balances_is_one_clear_error(tiny_training_run, tmp_pa
     with pytest.raises(SelectionError, match="no candidate reaches 99 % success with ideal sensors"):
         select_actor(tmp_path, episodes=2, seed=1, progress=lambda line: None)
     assert not (tmp_path / SELECTED_FILE).exists() and not (tmp_path / SELECTION_FILE).exists()
+
+
+def test_a_run_is_judged_on_the_plant_it_trained_on(tmp_path):
+    # the seed_rip reference's actor in a run whose saved config says it trained on the QUBE: judged there, it
+    # cannot balance (a selection on seed_rip would ship it to a QUBE user)
+    run = _run_with(tmp_path, REFERENCE_RUN, ("best.pt",))
+    saved = OmegaConf.load(run / ".hydra" / "config.yaml")
+    saved.plant = compose_config(["plant=qube_servo2"]).plant
+    OmegaConf.save(saved, run / ".hydra" / "config.yaml")
+    with pytest.raises(SelectionError, match="no candidate reaches 99 % success with ideal sensors"):
+        select_actor(run, episodes=4, seed=1, progress=lambda line: None)
+    selected = select_actor(run, episodes=4, seed=1, plant="seed_rip", progress=lambda line: None)
+    assert selected == run / SELECTED_FILE
+    assert json.loads((run / SELECTION_FILE).read_text())["plant"] == "seed_rip"
