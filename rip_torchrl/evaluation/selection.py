@@ -28,7 +28,7 @@ from pathlib import Path
 
 import torch
 
-from rip_torchrl.evaluation.cli import summarize
+from rip_torchrl.evaluation.cli import compose_eval_config, summarize
 from rip_torchrl.evaluation.files import atomic_path, write_json
 from rip_torchrl.evaluation.policies import PolicyError
 from rip_torchrl.rl import checkpoint
@@ -96,9 +96,11 @@ def candidates(run_dir: Path) -> list[Path]:
 
 
 def trained_plant(run_dir: Path) -> str:
-    """The name of the plant `run_dir`'s saved config trained on (seed_rip for a run that saved none)."""
+    """The name of the plant rip-eval flies `run_dir`'s checkpoints on: the one its saved config trained on, else
+    rip-eval's default."""
     saved = saved_run_config(run_dir)
-    return str(saved[0].plant.get("name", "seed_rip")) if saved is not None and "plant" in saved[0] else "seed_rip"
+    plant = saved[0].plant if saved is not None and "plant" in saved[0] else compose_eval_config().plant
+    return str(plant.name)
 
 
 def success_rate(path: Path, overrides: Sequence[str], episodes: int, seed: int, plant: str | None) -> float:
