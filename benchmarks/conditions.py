@@ -44,9 +44,11 @@ COLUMNS = (
 )
 
 
-def condition_summary(policy: str, path: str, episodes: int, overrides: list[str], plant: str = "seed_rip") -> dict:
-    """rip-eval's aggregates for one condition (no plots, nothing written)."""
-    return summarize([f"policy={policy}", f"path={path}", f"episodes={episodes}", f"plant={plant}", *overrides])
+def condition_summary(policy: str, path: str, episodes: int, overrides: list[str], plant: str | None = None) -> dict:
+    """rip-eval's aggregates for one condition (no plots, nothing written); `plant` None flies a checkpoint on the
+    plant its run trained on (anything else on rip-eval's default plant), as rip-eval does."""
+    chosen = [] if plant is None else [f"plant={plant}"]
+    return summarize([f"policy={policy}", f"path={path}", f"episodes={episodes}", *chosen, *overrides])
 
 
 def _cell(summary: dict, key, template: str) -> str:
@@ -55,7 +57,7 @@ def _cell(summary: dict, key, template: str) -> str:
     return " / ".join("-" if math.isnan(value) else template.format(value) for value in values)
 
 
-def table(policy: str, path: str, episodes: int, plant: str = "seed_rip") -> list[str]:
+def table(policy: str, path: str, episodes: int, plant: str | None = None) -> list[str]:
     header = ["condition", "success", *(label for label, _, _ in COLUMNS), "arm left its travel"]
     rows = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for name, overrides in CONDITIONS.items():
@@ -71,7 +73,8 @@ def main() -> None:
     parser.add_argument("--policy", default="onnx", help="rip-eval's policy kind: checkpoint | onnx | int8 | c")
     parser.add_argument("--path", required=True)
     parser.add_argument("--episodes", type=int, default=100)
-    parser.add_argument("--plant", default="seed_rip", help="conf/plant/<name>.yaml")
+    parser.add_argument("--plant", default=None,
+                        help="conf/plant/<name>.yaml (default: a checkpoint's own plant, else rip-eval's)")  # fmt: skip
     parser.add_argument("--update", type=Path, default=None, help="rewrite the table block in this Markdown file")
     args = parser.parse_args()
     rows = table(args.policy, args.path, args.episodes, args.plant)
