@@ -74,7 +74,7 @@ class RotaryPendulumEnv(EnvBase):
         action_delay: the action is applied this many steps late (0 = none).
         latency: (low, high) s, at most one period: each episode's measurement-to-actuation latency is
             drawn uniformly from the whole substeps in this range (default: none).
-        randomization: per-episode parameter randomization (default: off).
+        randomization: per-episode parameter randomization and Coulomb friction (default: off).
         dtype: float32 or float64 for state and observations.
         seed: seed of the env's own `torch.Generator`.
     """
@@ -251,6 +251,14 @@ class RotaryPendulumEnv(EnvBase):
             self._reset_coefficients(physical, mask)
             offsets = (physical / self._nominal_physical - 1.0).to(self.state_dtype)
             self._parameter_offsets = self._merged(self._parameter_offsets, offsets, mask)
+        if self.randomization.draws_coulomb_friction:
+            friction = self._blockwise(lambda _, rows, generator: self.randomization.sample_coulomb_friction(
+                torch.Size([rows]), generator), mask).to(self.state_dtype)  # fmt: skip
+            k = self._coefficients
+            self._coefficients = k._replace(
+                arm_coulomb_friction=self._merged(k.arm_coulomb_friction, friction[:, 0], mask),
+                pendulum_coulomb_friction=self._merged(k.pendulum_coulomb_friction, friction[:, 1], mask),
+            )
         low, high = self.latency_substeps
         if high > low:
             latency = self._blockwise(lambda _, rows, generator: torch.randint(low, high + 1, (rows,),

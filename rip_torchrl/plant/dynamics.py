@@ -25,7 +25,10 @@ and Lagrange's equations with viscous friction and motor torque k_t i give
     [J0 + Jp s^2   c cos phi] [ddtheta]   [k_t i - b_r dtheta - 2 Jp s co dtheta dphi + c s dphi^2]
     [c cos phi     Jp       ] [ddphi  ] = [-b_p dphi + Jp s co dtheta^2 + mgl s                  ]
 
-with s = sin phi, co = cos phi; the armature obeys L di/dt = V - R i - k_e dtheta.
+with s = sin phi, co = cos phi; the armature obeys L di/dt = V - R i - k_e dtheta. A bearing's Coulomb
+friction tau_c tanh(v / v_s) (v_s = `COULOMB_SMOOTHING_SPEED`, a smooth sign that RK4 can integrate) joins
+each row's viscous term; the plant YAML has none (Table I gives viscous friction only), so it is zero
+unless the env draws it per episode (`env.randomization.coulomb_friction`), an effect the model leaves out.
 All functions here are batched over any leading shape and keep the dtype of
 their inputs.
 """
@@ -62,6 +65,11 @@ PHYSICAL_KEYS = (
 )
 
 
+# Below this speed (rad/s) the Coulomb friction fades linearly to zero instead of jumping at v = 0 (1.5 %
+# of the nominal upright balance's pendulum rates of ~0.7 rad/s, and RK4-stable at 1.25 ms substeps).
+COULOMB_SMOOTHING_SPEED = 0.01
+
+
 class Coefficients(NamedTuple):
     """The lumped constants of the equations of motion, each a tensor broadcastable to the batch."""
 
@@ -76,6 +84,8 @@ class Coefficients(NamedTuple):
     resistance: Tensor  # R (ohm)
     inductance: Tensor  # L (H)
     max_voltage: Tensor  # amplifier saturation (V)
+    arm_coulomb_friction: Tensor  # tau_c of the arm's bearing and brushes (N m); 0 in every plant YAML
+    pendulum_coulomb_friction: Tensor  # tau_c of the pendulum's bearing and encoder shaft (N m)
 
 
 def physical_vector(params: PlantParams, dtype: torch.dtype = torch.float32) -> Tensor:
@@ -99,6 +109,8 @@ def coefficients_from_physical(physical: Tensor) -> Coefficients:
         resistance=values["motor.resistance"],
         inductance=values["motor.inductance"],
         max_voltage=values["motor.max_voltage"],
+        arm_coulomb_friction=torch.zeros_like(values["arm.damping"]),
+        pendulum_coulomb_friction=torch.zeros_like(values["pendulum.damping"]),
     )
 
 
@@ -134,11 +146,15 @@ def accelerations(
     rhs_arm = (
         motor_torque
         - k.arm_damping * arm_velocity
+        - k.arm_coulomb_friction * torch.tanh(arm_velocity / COULOMB_SMOOTHING_SPEED)
         - 2.0 * jp * s * co * arm_velocity * pendulum_velocity
         + k.coupling * s * pendulum_velocity * pendulum_velocity
     )
     rhs_pendulum = (
-        -k.pendulum_damping * pendulum_velocity + jp * s * co * arm_velocity * arm_velocity + k.gravity_torque * s
+        -k.pendulum_damping * pendulum_velocity
+        - k.pendulum_coulomb_friction * torch.tanh(pendulum_velocity / COULOMB_SMOOTHING_SPEED)
+        + jp * s * co * arm_velocity * arm_velocity
+        + k.gravity_torque * s
     )
     det = m11 * jp - m12 * m12
     arm_acceleration = (jp * rhs_arm - m12 * rhs_pendulum) / det

@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import torch
 from torch import Tensor
 
 from rip_torchrl.plant.dynamics import PHYSICAL_KEYS
+
+# The joints whose bearings `coulomb_friction` gives a Coulomb friction, in the order of `sample_coulomb_friction`.
+COULOMB_JOINTS = ("arm", "pendulum")
 
 
 @dataclass(frozen=True)
@@ -21,11 +24,15 @@ class DomainRandomization:
     edge_weighted: u ~ Beta(1/2, 1/2) instead (the arcsine law, from the same single draw per
     parameter: u = (1 - cos(pi U)) / 2): the same range, a third of the draws in each outer
     quarter instead of a quarter, for training where the failures sit at the ends of the ranges.
+    coulomb_friction: {joint: (low, high)} in N m, a Coulomb friction torque per episode drawn uniformly from
+    the range for "arm" (bearing and motor brushes) and "pendulum" (bearing and encoder shaft). The plant
+    YAML has none (Table I models viscous friction only), so this is absolute, not relative to a nominal.
     """
 
     relative_range: float = 0.0
     per_parameter: Mapping[str, float] = field(default_factory=dict)
     edge_weighted: bool = False
+    coulomb_friction: Mapping[str, Sequence[float]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for key, value in {"relative_range": self.relative_range, **self.per_parameter}.items():
@@ -35,6 +42,14 @@ class DomainRandomization:
                 )
             if not (math.isfinite(value) and 0.0 <= value < 1.0):
                 raise ValueError(f"randomization '{key}' = {value}: a relative range must be in [0, 1)")
+        for joint, bounds in self.coulomb_friction.items():
+            if joint not in COULOMB_JOINTS:
+                raise ValueError(f"coulomb_friction: unknown joint '{joint}' "
+                                 f"(known: {', '.join(COULOMB_JOINTS)})")  # fmt: skip
+            values = list(bounds) if isinstance(bounds, Sequence) and not isinstance(bounds, str) else [bounds]
+            finite = len(values) == 2 and all(isinstance(v, int | float) and math.isfinite(v) for v in values)
+            if not (finite and 0.0 <= values[0] <= values[1]):
+                raise ValueError(f"coulomb_friction.{joint} = {values}: need 0 <= low <= high (N m)")
 
     @property
     def ranges(self) -> Tensor:
@@ -44,7 +59,19 @@ class DomainRandomization:
 
     @property
     def enabled(self) -> bool:
+        """Whether a reset draws the physical parameters."""
         return bool((self.ranges > 0).any())
+
+    @property
+    def draws_coulomb_friction(self) -> bool:
+        return any(float(bounds[1]) > 0 for bounds in self.coulomb_friction.values())
+
+    def sample_coulomb_friction(self, shape: torch.Size, generator: torch.Generator) -> Tensor:
+        """Coulomb friction torques [*shape, len(COULOMB_JOINTS)] (N m), zero for a joint without a range."""
+        bounds = [self.coulomb_friction.get(joint, (0.0, 0.0)) for joint in COULOMB_JOINTS]
+        low, high = torch.tensor(bounds, dtype=torch.float64).unbind(-1)
+        uniform = torch.rand((*shape, len(COULOMB_JOINTS)), generator=generator, dtype=torch.float64)
+        return low + (high - low) * uniform
 
     def sample(self, nominal: Tensor, shape: torch.Size, generator: torch.Generator) -> Tensor:
         """Physical parameter vectors [*shape, P] around `nominal` [P]."""

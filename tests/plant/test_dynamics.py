@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from rip_torchrl.plant.dynamics import (
+    COULOMB_SMOOTHING_SPEED,
     coefficients,
     linearize_upright,
     magnetic_energy,
@@ -71,6 +72,40 @@ def test_power_balance_with_motor_and_friction(seed_plant):
     error = ((power - expected).abs() / (expected.abs() + 1e-3)).max().item()
     print(f"max relative power-balance error: {error:.2e}")
     assert error < 1e-9
+
+
+def test_coulomb_friction_dissipates_its_torque_times_the_speed(seed_plant):
+    """A bearing's Coulomb friction tau_c (the plant YAML has none; the env draws it) takes tau_c tanh(v / v_s) |v|
+    from the mechanical energy, about tau_c |v| above the smoothing speed v_s: the power balance above, plus it."""
+    friction = {"arm_coulomb_friction": torch.tensor(0.004, dtype=f64),
+                "pendulum_coulomb_friction": torch.tensor(0.0008, dtype=f64)}  # fmt: skip
+    k = coefficients(seed_plant, f64)._replace(**friction)
+    generator = torch.Generator().manual_seed(2)
+    states = torch.randn(64, 5, generator=generator, dtype=f64) * torch.tensor([1.0, 3.0, 5.0, 10.0, 1.0], dtype=f64)
+    voltage = torch.randn(64, generator=generator, dtype=f64) * 10
+    rates = state_derivative(states, voltage, k, quasi_static=False)
+    without = state_derivative(states, voltage, coefficients(seed_plant, f64), quasi_static=False)
+    states.requires_grad_(True)
+    (gradient,) = torch.autograd.grad((mechanical_energy(states, k) + magnetic_energy(states, k)).sum(), states)
+    _, _, dtheta, dphi, _ = states.detach().unbind(-1)
+    lost = (gradient * (without - rates)).sum(-1)
+    smooth_sign = lambda speed: torch.tanh(speed / COULOMB_SMOOTHING_SPEED)  # noqa: E731
+    expected = (friction["arm_coulomb_friction"] * smooth_sign(dtheta) * dtheta
+                + friction["pendulum_coulomb_friction"] * smooth_sign(dphi) * dphi)  # fmt: skip
+    assert torch.allclose(lost, expected, rtol=1e-9, atol=1e-12)
+    assert bool((lost >= 0).all())
+
+
+def test_coulomb_friction_stops_a_swinging_pendulum_in_finite_time_where_viscous_damping_only_slows_it(seed_plant):
+    # The arm held by a shorted, massive motor is not needed: the pendulum's own bearing decides. Linear decay
+    # (Coulomb) against exponential decay (viscous): after the same time the Coulomb amplitude is near zero.
+    plant = seed_plant.replace(**{"pendulum.damping": 0.0, "arm.damping": 0.0})
+    simulator = Simulator(plant)
+    k = coefficients(plant, f64)._replace(pendulum_coulomb_friction=torch.tensor(0.002, dtype=f64))
+    state = torch.tensor([0.0, math.pi - 0.3, 0.0, 0.0, 0.0], dtype=f64)
+    for _ in range(round(20.0 / 0.005)):
+        state = simulator.step(state, torch.tensor(0.0, dtype=f64), k)
+    assert abs(state[3].item()) < 0.05 and abs(state[1].item() - math.pi) < 0.05
 
 
 def test_arm_coast_down_time_constant_quasi_static(seed_plant):
