@@ -20,6 +20,6 @@ sensors:
 randomization:
   relative_range: 0.0      # every physical parameter scaled by 1 + U(-r, r) per episode
   per_parameter: {}        # e.g. {pendulum.mass: 0.3}
-  coulomb_friction:         # N m per joint, U(low, high) per episode: absolute, since the plant YAML has none
-    arm: [0.0, 0.0]         # (Table I: viscous friction only); the critics are not told it
-    pendulum: [0.0, 0.0]
+  coulomb_friction:         # U(low, high) per episode; the plant YAML has none (Table I: viscous only)
+    arm: [0.0, 0.0]         # of the motor's stall torque k_t V_max / R
+    pendulum: [0.0, 0.0]    # of the pendulum's gravity torque m g l

@@ -252,9 +252,11 @@ class RotaryPendulumEnv(EnvBase):
             offsets = (physical / self._nominal_physical - 1.0).to(self.state_dtype)
             self._parameter_offsets = self._merged(self._parameter_offsets, offsets, mask)
         if self.randomization.draws_coulomb_friction:
-            friction = self._blockwise(lambda _, rows, generator: self.randomization.sample_coulomb_friction(
+            fraction = self._blockwise(lambda _, rows, generator: self.randomization.sample_coulomb_friction(
                 torch.Size([rows]), generator), mask).to(self.state_dtype)  # fmt: skip
-            k = self._coefficients
+            k = self._coefficients  # the episode's plant: the torque scales of COULOMB_JOINTS
+            scale = torch.stack((k.torque_constant * k.max_voltage / k.resistance, k.gravity_torque), dim=-1)
+            friction = fraction * (scale.reshape(-1, 2) if mask is None else scale[mask])
             self._coefficients = k._replace(
                 arm_coulomb_friction=self._merged(k.arm_coulomb_friction, friction[:, 0], mask),
                 pendulum_coulomb_friction=self._merged(k.pendulum_coulomb_friction, friction[:, 1], mask),

@@ -11,7 +11,8 @@ from torch import Tensor
 
 from rip_torchrl.plant.dynamics import PHYSICAL_KEYS
 
-# The joints whose bearings `coulomb_friction` gives a Coulomb friction, in the order of `sample_coulomb_friction`.
+# The joints whose bearings `coulomb_friction` gives a Coulomb friction, in the order of `sample_coulomb_friction`,
+# and the torque each one's fraction is of: the motor's stall torque k_t V_max / R, the pendulum's m g l.
 COULOMB_JOINTS = ("arm", "pendulum")
 
 
@@ -24,9 +25,10 @@ class DomainRandomization:
     edge_weighted: u ~ Beta(1/2, 1/2) instead (the arcsine law, from the same single draw per
     parameter: u = (1 - cos(pi U)) / 2): the same range, a third of the draws in each outer
     quarter instead of a quarter, for training where the failures sit at the ends of the ranges.
-    coulomb_friction: {joint: (low, high)} in N m, a Coulomb friction torque per episode drawn uniformly from
-    the range for "arm" (bearing and motor brushes) and "pendulum" (bearing and encoder shaft). The plant
-    YAML has none (Table I models viscous friction only), so this is absolute, not relative to a nominal.
+    coulomb_friction: {joint: (low, high)}, a Coulomb friction torque per episode drawn uniformly from the range,
+    for "arm" (bearing and motor brushes) as a fraction of the motor's stall torque k_t V_max / R and for
+    "pendulum" (bearing and encoder shaft) as a fraction of its gravity torque m g l: the plant YAML has none
+    (Table I models viscous friction only), and fractions let one preset serve rigs of any size.
     """
 
     relative_range: float = 0.0
@@ -48,8 +50,9 @@ class DomainRandomization:
                                  f"(known: {', '.join(COULOMB_JOINTS)})")  # fmt: skip
             values = list(bounds) if isinstance(bounds, Sequence) and not isinstance(bounds, str) else [bounds]
             finite = len(values) == 2 and all(isinstance(v, int | float) and math.isfinite(v) for v in values)
-            if not (finite and 0.0 <= values[0] <= values[1]):
-                raise ValueError(f"coulomb_friction.{joint} = {values}: need 0 <= low <= high (N m)")
+            if not (finite and 0.0 <= values[0] <= values[1] < 1.0):
+                raise ValueError(f"coulomb_friction.{joint} = {values}: need 0 <= low <= high < 1 (a fraction of "
+                                 f"{'the stall torque' if joint == 'arm' else 'm g l'})")  # fmt: skip
 
     @property
     def ranges(self) -> Tensor:
@@ -67,7 +70,8 @@ class DomainRandomization:
         return any(float(bounds[1]) > 0 for bounds in self.coulomb_friction.values())
 
     def sample_coulomb_friction(self, shape: torch.Size, generator: torch.Generator) -> Tensor:
-        """Coulomb friction torques [*shape, len(COULOMB_JOINTS)] (N m), zero for a joint without a range."""
+        """Coulomb friction fractions [*shape, len(COULOMB_JOINTS)] (of each joint's torque scale, above), zero
+        for a joint without a range."""
         bounds = [self.coulomb_friction.get(joint, (0.0, 0.0)) for joint in COULOMB_JOINTS]
         low, high = torch.tensor(bounds, dtype=torch.float64).unbind(-1)
         uniform = torch.rand((*shape, len(COULOMB_JOINTS)), generator=generator, dtype=torch.float64)

@@ -241,26 +241,29 @@ def test_domain_randomization_gives_each_env_its_own_plant():
     assert ((k.resistance / nominal.resistance - 1).abs() <= 0.2 + 1e-6).all()
 
 
-def test_each_episode_draws_its_coulomb_friction_in_its_range_and_a_partial_reset_keeps_the_others():
-    env = _env(["env.randomization.coulomb_friction.arm=[0.001,0.004]",
-                "env.randomization.coulomb_friction.pendulum=[0.0,0.0005]"], (256,), transformed=False)  # fmt: skip
+def test_each_episode_draws_its_coulomb_friction_as_a_fraction_of_its_plants_torques_and_keeps_it_in_a_partial_reset():
+    env = _env(["env.randomization.relative_range=0.2", "env.randomization.coulomb_friction.arm=[0.01,0.02]",
+                "env.randomization.coulomb_friction.pendulum=[0.0,0.015]"], (256,), transformed=False)  # fmt: skip
     td = env.reset()
-    arm, pendulum = env.coefficients.arm_coulomb_friction, env.coefficients.pendulum_coulomb_friction
-    assert arm.shape == (256,) and arm.min() >= 0.001 and arm.max() <= 0.004 and arm.std() > 5e-4
-    assert pendulum.min() >= 0.0 and pendulum.max() <= 0.0005 and pendulum.std() > 5e-5
+    k = env.coefficients
+    arm = k.arm_coulomb_friction / (k.torque_constant * k.max_voltage / k.resistance)  # of the stall torque
+    pendulum = k.pendulum_coulomb_friction / k.gravity_torque  # of m g l
+    assert arm.shape == (256,) and arm.min() >= 0.01 - 1e-6 and arm.max() <= 0.02 + 1e-6 and arm.std() > 2e-3
+    assert pendulum.min() >= 0.0 and pendulum.max() <= 0.015 + 1e-6 and pendulum.std() > 2e-3
+    before = k.arm_coulomb_friction
     td["_reset"] = (torch.arange(256) < 128).unsqueeze(-1)
     env.reset(td)
-    assert torch.equal(env.coefficients.arm_coulomb_friction[128:], arm[128:])
-    assert not torch.equal(env.coefficients.arm_coulomb_friction[:128], arm[:128])
+    assert torch.equal(env.coefficients.arm_coulomb_friction[128:], before[128:])
+    assert not torch.equal(env.coefficients.arm_coulomb_friction[:128], before[:128])
     nominal = _env(batch_size=(4,), transformed=False)
     nominal.reset()
     assert not nominal.coefficients.arm_coulomb_friction.any(), "the plant YAML has none: zero unless drawn"
 
 
-def test_a_coulomb_friction_range_that_is_not_low_high_in_newton_metres_is_a_clear_error():
-    with pytest.raises(ValueError, match=r"^env.randomization: coulomb_friction.arm = \[0.004, 0.001\]: need 0 <= "
-                                         r"low <= high \(N m\)$"):  # fmt: skip
-        _env(["env.randomization.coulomb_friction.arm=[0.004,0.001]"])
+def test_a_coulomb_friction_range_that_is_not_a_fraction_from_low_to_high_is_a_clear_error():
+    with pytest.raises(ValueError, match=r"^env.randomization: coulomb_friction.arm = \[0.04, 0.01\]: need 0 <= "
+                                         r"low <= high < 1 \(a fraction of the stall torque\)$"):  # fmt: skip
+        _env(["env.randomization.coulomb_friction.arm=[0.04,0.01]"])
     with pytest.raises(ValueError, match=r"coulomb_friction: unknown .*motor.*\(known: arm, pendulum\)"):
         _env(["+env.randomization.coulomb_friction.motor=[0.0,0.001]"])
 
