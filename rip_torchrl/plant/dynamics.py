@@ -162,14 +162,21 @@ def accelerations(
     return arm_acceleration, pendulum_acceleration
 
 
-def state_derivative(state: Tensor, voltage: Tensor, k: Coefficients, quasi_static: bool) -> Tensor:
+def state_derivative(state: Tensor, voltage: Tensor, k: Coefficients, quasi_static: bool | Tensor) -> Tensor:
     """d(state)/dt for state [..., 5] and amplifier voltage [...] (already saturated).
 
     With `quasi_static` the current is the algebraic (V - k_e dtheta)/R and its
     derivative is reported as zero; the stored current component is ignored.
+    A bool tensor [...] chooses that per row (a randomized batch whose rows'
+    L/R fall either side of the integration substep).
     """
     _, phi, dtheta, dphi, current = state.unbind(-1)
-    if quasi_static:
+    if isinstance(quasi_static, Tensor):
+        # Both forms, then each row's: a row's values are exactly those of its own model.
+        dynamic_rate = (voltage - k.resistance * current - k.back_emf_constant * dtheta) / k.inductance
+        current = torch.where(quasi_static, quasi_static_current(dtheta, voltage, k), current)
+        current_rate = torch.where(quasi_static, torch.zeros_like(dynamic_rate), dynamic_rate)
+    elif quasi_static:
         current = quasi_static_current(dtheta, voltage, k)
         current_rate = torch.zeros_like(current)
     else:

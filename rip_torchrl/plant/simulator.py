@@ -12,7 +12,9 @@ Motor models:
   would need sub-0.4 ms steps to stay stable (QUBE-Servo 2: 1.16 mH / 8.4 ohm
   = 0.14 ms).
 - `auto`: `dynamic` when the substep resolves L/R (substep <= L/R), else
-  `quasi_static`.
+  `quasi_static`, decided per row from each row's own coefficients: a
+  randomized inductance (the seed's 0.2509 H may be a slip for mH) puts rows
+  either side of the substep in one batch.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ def rk4_advance(
     k: Coefficients,
     period: float,
     substeps: int,
-    quasi_static: bool,
+    quasi_static: bool | Tensor,
     held_voltage: Tensor | None = None,
     held_substeps: Tensor | None = None,
 ) -> Tensor:
@@ -45,6 +47,7 @@ def rk4_advance(
 
     With `held_voltage` and `held_substeps` ([...], int) the first `held_substeps` substeps still apply
     `held_voltage` (the previous period's): a measurement-to-actuation latency of that many substeps.
+    `quasi_static` is one motor model for every row or a bool tensor [...] of each row's.
     """
     new_voltage = saturate_voltage(voltage, k)
     if held_voltage is not None:
@@ -59,7 +62,10 @@ def rk4_advance(
         k3 = state_derivative(state + (0.5 * h) * k2, voltage, k, quasi_static)
         k4 = state_derivative(state + h * k3, voltage, k, quasi_static)
         state = state + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-    if quasi_static:
+    if isinstance(quasi_static, Tensor):
+        current = torch.where(quasi_static, quasi_static_current(state[..., 2], voltage, k), state[..., 4])
+        state = torch.cat((state[..., :4], current.unsqueeze(-1)), dim=-1)
+    elif quasi_static:
         current = quasi_static_current(state[..., 2], voltage, k)
         state = torch.cat((state[..., :4], current.unsqueeze(-1)), dim=-1)
     return state
@@ -69,7 +75,8 @@ class Simulator:
     """Advances batched plant states by one control period.
 
     Args:
-        params: the nominal plant; it fixes the motor model for `auto`.
+        params: the nominal plant; its motor model is `motor_model` under `auto` (what
+            the baseline and sysid read), while `step` decides per row.
         period: control period Ts (s).
         substeps: RK4 steps per period.
         motor_model: see the module docstring.
@@ -91,6 +98,7 @@ class Simulator:
             raise ValueError(f"period = {period}: must be > 0 s")
         substep = period / substeps
         time_constant = params.electrical_time_constant
+        per_row = motor_model == "auto"
         if motor_model == "auto":
             motor_model = "dynamic" if substep <= time_constant else "quasi_static"
         if motor_model == "dynamic" and substep >= _RK4_STABILITY_LIMIT * time_constant:
@@ -105,6 +113,7 @@ class Simulator:
         self.params = params
         self.period = period
         self.substeps = substeps
+        self.per_row_motor_model = per_row
         self.motor_model: MotorModel = motor_model
         self._advance = torch.compile(rk4_advance, fullgraph=True, dynamic=False) if compile else rk4_advance
 
@@ -127,6 +136,5 @@ class Simulator:
     ) -> Tensor:
         """State [..., 5] after one period of `voltage` [...] (V) with coefficients `k`; with
         `held_voltage` [...] (V) applied for the first `held_substeps` [...] substeps (a latency)."""
-        return self._advance(
-            state, voltage, k, self.period, self.substeps, self.quasi_static, held_voltage, held_substeps
-        )
+        quasi_static = (k.inductance < self.substep * k.resistance) if self.per_row_motor_model else self.quasi_static
+        return self._advance(state, voltage, k, self.period, self.substeps, quasi_static, held_voltage, held_substeps)

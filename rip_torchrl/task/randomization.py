@@ -29,12 +29,16 @@ class DomainRandomization:
     for "arm" (bearing and motor brushes) as a fraction of the motor's stall torque k_t V_max / R and for
     "pendulum" (bearing and encoder shaft) as a fraction of its gravity torque m g l: the plant YAML has none
     (Table I models viscous friction only), and fractions let one preset serve rigs of any size.
+    log_uniform_factor: {key: (low, high)}, that parameter times a factor drawn log-uniformly from the range
+    instead of 1 + U(-r, r): for a value known only to a decade or two (the seed's inductance). It reuses the
+    key's own uniform draw, so every other parameter draws the same numbers.
     """
 
     relative_range: float = 0.0
     per_parameter: Mapping[str, float] = field(default_factory=dict)
     edge_weighted: bool = False
     coulomb_friction: Mapping[str, Sequence[float]] = field(default_factory=dict)
+    log_uniform_factor: Mapping[str, Sequence[float]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for key, value in {"relative_range": self.relative_range, **self.per_parameter}.items():
@@ -44,15 +48,21 @@ class DomainRandomization:
                 )
             if not (math.isfinite(value) and 0.0 <= value < 1.0):
                 raise ValueError(f"randomization '{key}' = {value}: a relative range must be in [0, 1)")
+        for key, bounds in self.log_uniform_factor.items():
+            if key not in PHYSICAL_KEYS:
+                raise ValueError(f"log_uniform_factor: unknown key '{key}' (known: {', '.join(PHYSICAL_KEYS)})")
+            values = _pair(bounds)
+            if not (values is not None and 0.0 < values[0] <= values[1]):
+                raise ValueError(f"log_uniform_factor.{key} = {_shown(bounds)}: need 0 < low <= high")
         for joint, bounds in self.coulomb_friction.items():
             if joint not in COULOMB_JOINTS:
                 raise ValueError(f"coulomb_friction: unknown joint '{joint}' "
                                  f"(known: {', '.join(COULOMB_JOINTS)})")  # fmt: skip
-            values = list(bounds) if isinstance(bounds, Sequence) and not isinstance(bounds, str) else [bounds]
-            finite = len(values) == 2 and all(isinstance(v, int | float) and math.isfinite(v) for v in values)
-            if not (finite and 0.0 <= values[0] <= values[1] < 1.0):
-                raise ValueError(f"coulomb_friction.{joint} = {values}: need 0 <= low <= high < 1 (a fraction of "
-                                 f"{'the stall torque' if joint == 'arm' else 'm g l'})")  # fmt: skip
+            values = _pair(bounds)
+            if not (values is not None and 0.0 <= values[0] <= values[1] < 1.0):
+                scale = "the stall torque" if joint == "arm" else "m g l"
+                raise ValueError(f"coulomb_friction.{joint} = {_shown(bounds)}: need 0 <= low <= high < 1 "
+                                 f"(a fraction of {scale})")  # fmt: skip
 
     @property
     def ranges(self) -> Tensor:
@@ -63,7 +73,7 @@ class DomainRandomization:
     @property
     def enabled(self) -> bool:
         """Whether a reset draws the physical parameters."""
-        return bool((self.ranges > 0).any())
+        return bool((self.ranges > 0).any()) or bool(self.log_uniform_factor)
 
     @property
     def draws_coulomb_friction(self) -> bool:
@@ -82,4 +92,22 @@ class DomainRandomization:
         uniform = torch.rand((*shape, len(PHYSICAL_KEYS)), generator=generator, dtype=torch.float64)
         unit = -torch.cos(math.pi * uniform) if self.edge_weighted else 2.0 * uniform - 1.0  # in [-1, 1]
         scale = 1.0 + self.ranges * unit
+        for key, (low, high) in self.log_uniform_factor.items():
+            column = PHYSICAL_KEYS.index(key)
+            fraction = 0.5 * (unit[..., column] + 1.0)  # the same draw, in [0, 1]
+            scale[..., column] = torch.exp(math.log(low) + fraction * (math.log(high) - math.log(low)))
         return nominal.to(torch.float64) * scale
+
+
+def _shown(bounds) -> list | object:
+    """A config value as the user wrote it: a list, or the one value."""
+    return list(bounds) if isinstance(bounds, Sequence) and not isinstance(bounds, str) else bounds
+
+
+def _pair(bounds) -> tuple[float, float] | None:
+    """(low, high) of a config's two finite numbers, else None."""
+    values = _shown(bounds)
+    values = values if isinstance(values, list) else [values]
+    if len(values) != 2 or not all(isinstance(v, int | float) and math.isfinite(v) for v in values):
+        return None
+    return float(values[0]), float(values[1])

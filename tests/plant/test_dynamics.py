@@ -243,6 +243,26 @@ class TestMotorModels:
         print(f"QUBE quasi-static vs resolved current: max gap {gap:.2e} of each state's range over 1 s")
         assert gap < 5e-3
 
+    def test_auto_picks_the_motor_model_per_row_from_each_rows_own_inductance(self, seed_plant):
+        """A randomized batch can hold a 0.25 H row beside a 2.5 mH one (L/R 37 ms and 0.37 ms, either side of
+        the 1.25 ms substep): under `auto` each row advances as a simulator of its own motor model would, and
+        the fast row neither blows up in explicit RK4 nor waits for a current it should not have."""
+        fast = seed_plant.replace(**{"motor.inductance": 0.0025})
+        k_slow, k_fast = coefficients(seed_plant, f64), coefficients(fast, f64)
+        k_rows = type(k_slow)(*(torch.stack((a, b)) for a, b in zip(k_slow, k_fast, strict=True)))
+        states = torch.tensor([[0.1, 3.0, 1.0, -2.0, 0.3], [0.1, 3.0, 1.0, -2.0, 0.3]], dtype=f64)
+        voltages = torch.tensor([12.0, 12.0], dtype=f64)
+        rows = Simulator(seed_plant)
+        slow_alone = Simulator(seed_plant, motor_model="dynamic")
+        fast_alone = Simulator(fast, motor_model="quasi_static")
+        slow_state, fast_state = states[0], states[1]
+        for _ in range(200):
+            states = rows.step(states, voltages, k_rows)
+            slow_state = slow_alone.step(slow_state, voltages[0], k_slow)
+            fast_state = fast_alone.step(fast_state, voltages[1], k_fast)
+        assert torch.equal(states[0], slow_state) and torch.equal(states[1], fast_state)
+        assert rows.motor_model == "dynamic", "the nominal plant's model, for what reads one (the baseline, sysid)"
+
     def test_seed_inductance_delays_torque(self, seed_plant):
         # With L/R = 37 ms the quasi-static shortcut would be wrong for the seed.
         state = torch.tensor([0.0, math.pi, 0.0, 0.0, 0.0], dtype=f64)

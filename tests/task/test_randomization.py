@@ -2,6 +2,7 @@
 
 import math
 
+import pytest
 import torch
 
 from rip_torchrl.plant.dynamics import PHYSICAL_KEYS
@@ -43,3 +44,27 @@ def test_the_edge_weighted_law_draws_as_many_numbers_as_the_uniform_one():
         DomainRandomization(relative_range=0.2, edge_weighted=edge_weighted).sample(NOMINAL, torch.Size([8]), generator)
         states.append(torch.rand(4, generator=generator))
     assert torch.equal(*states)
+
+
+def test_a_log_uniform_factor_spans_decades_evenly_and_replaces_that_keys_relative_range():
+    """The seed's 0.2509 H inductance may be a slip for mH: a factor from 0.01 to 1.3 covers both, as many draws
+    per decade, where 1 + U(-r, r) cannot go below 1 - r."""
+    key = "motor.inductance"
+    randomization = DomainRandomization(relative_range=0.2, log_uniform_factor={key: (0.01, 1.3)})
+    factor = (_relative_offsets(randomization) + 1.0)[:, PHYSICAL_KEYS.index(key)]
+    assert factor.min() >= 0.01 and factor.max() <= 1.3
+    assert math.isclose(factor.min().item(), 0.01, rel_tol=1e-3)
+    assert math.isclose(factor.max().item(), 1.3, rel_tol=1e-3)
+    per_decade = [((factor >= low) & (factor < 10 * low)).double().mean().item() for low in (0.01, 0.1)]
+    assert all(math.isclose(share, 1 / math.log10(130), abs_tol=0.005) for share in per_decade)
+    others = _relative_offsets(DomainRandomization(relative_range=0.2))
+    unchanged = [i for i, name in enumerate(PHYSICAL_KEYS) if name != key]
+    assert torch.equal(_relative_offsets(randomization)[:, unchanged], others[:, unchanged]), "the same random stream"
+
+
+def test_a_log_uniform_factor_that_is_not_positive_low_to_high_is_a_clear_error():
+    with pytest.raises(ValueError, match=r"^log_uniform_factor\.motor\.inductance = \[0\.0, 1\.3\]: need 0 < low <= "
+                                         r"high$"):  # fmt: skip
+        DomainRandomization(log_uniform_factor={"motor.inductance": (0.0, 1.3)})
+    with pytest.raises(ValueError, match=r"log_uniform_factor: unknown key 'motor\.inductanse'"):
+        DomainRandomization(log_uniform_factor={"motor.inductanse": (0.1, 1.0)})
