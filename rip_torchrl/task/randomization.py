@@ -32,6 +32,8 @@ class DomainRandomization:
     log_uniform_factor: {key: (low, high)}, that parameter times a factor drawn log-uniformly from the range
     instead of 1 + U(-r, r): for a value known only to a decade or two (the seed's inductance). It reuses the
     key's own uniform draw, so every other parameter draws the same numbers.
+    log_uniform_share: the share of episodes whose `log_uniform_factor` keys draw that way; the others draw
+    1 + U(-r, r) with the key's relative range (one draw decides both: its lowest 1 - share of [0, 1]).
     """
 
     relative_range: float = 0.0
@@ -39,6 +41,7 @@ class DomainRandomization:
     edge_weighted: bool = False
     coulomb_friction: Mapping[str, Sequence[float]] = field(default_factory=dict)
     log_uniform_factor: Mapping[str, Sequence[float]] = field(default_factory=dict)
+    log_uniform_share: float = 1.0
 
     def __post_init__(self) -> None:
         for key, value in {"relative_range": self.relative_range, **self.per_parameter}.items():
@@ -48,6 +51,8 @@ class DomainRandomization:
                 )
             if not (math.isfinite(value) and 0.0 <= value < 1.0):
                 raise ValueError(f"randomization '{key}' = {value}: a relative range must be in [0, 1)")
+        if not (math.isfinite(self.log_uniform_share) and 0.0 < self.log_uniform_share <= 1.0):
+            raise ValueError(f"log_uniform_share = {self.log_uniform_share}: need 0 < share <= 1")
         for key, bounds in self.log_uniform_factor.items():
             if key not in PHYSICAL_KEYS:
                 raise ValueError(f"log_uniform_factor: unknown key '{key}' (known: {', '.join(PHYSICAL_KEYS)})")
@@ -92,10 +97,17 @@ class DomainRandomization:
         uniform = torch.rand((*shape, len(PHYSICAL_KEYS)), generator=generator, dtype=torch.float64)
         unit = -torch.cos(math.pi * uniform) if self.edge_weighted else 2.0 * uniform - 1.0  # in [-1, 1]
         scale = 1.0 + self.ranges * unit
+        relative_share = 1.0 - self.log_uniform_share
         for key, (low, high) in self.log_uniform_factor.items():
             column = PHYSICAL_KEYS.index(key)
             fraction = 0.5 * (unit[..., column] + 1.0)  # the same draw, in [0, 1]
-            scale[..., column] = torch.exp(math.log(low) + fraction * (math.log(high) - math.log(low)))
+            log_fraction = (fraction - relative_share) / self.log_uniform_share
+            log_scale = torch.exp(math.log(low) + log_fraction * (math.log(high) - math.log(low)))
+            if relative_share > 0.0:
+                relative_unit = 2.0 * fraction / relative_share - 1.0
+                relative_scale = 1.0 + self.ranges[column] * relative_unit
+                log_scale = torch.where(fraction < relative_share, relative_scale, log_scale)
+            scale[..., column] = log_scale
         return nominal.to(torch.float64) * scale
 
 

@@ -68,3 +68,17 @@ def test_a_log_uniform_factor_that_is_not_positive_low_to_high_is_a_clear_error(
         DomainRandomization(log_uniform_factor={"motor.inductance": (0.0, 1.3)})
     with pytest.raises(ValueError, match=r"log_uniform_factor: unknown key 'motor\.inductanse'"):
         DomainRandomization(log_uniform_factor={"motor.inductanse": (0.1, 1.0)})
+
+
+def test_a_log_uniform_share_keeps_the_rest_of_the_episodes_on_the_keys_relative_range():
+    """Half of the episodes on Table I's inductance (+-30 %), half anywhere from 2.5 mH to 0.33 H: a policy
+    trained on the log-uniform law alone sees the published 0.25 H in 13 % of its episodes."""
+    key = "motor.inductance"
+    mixed = DomainRandomization(per_parameter={key: 0.3}, log_uniform_factor={key: (0.01, 1.3)}, log_uniform_share=0.5)
+    factor = (_relative_offsets(mixed) + 1.0)[:, PHYSICAL_KEYS.index(key)]
+    near = ((factor >= 0.7) & (factor <= 1.3)).double().mean().item()
+    assert math.isclose(near, 0.5 + 0.5 * math.log(1.3 / 0.7) / math.log(130), abs_tol=0.005)
+    assert math.isclose((factor < 0.1).double().mean().item(), 0.5 / math.log10(130), abs_tol=0.005)
+    assert factor.min() >= 0.01 and factor.max() <= 1.3
+    with pytest.raises(ValueError, match=r"^log_uniform_share = 0\.0: need 0 < share <= 1$"):
+        DomainRandomization(log_uniform_share=0.0)
