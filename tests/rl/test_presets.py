@@ -4,10 +4,12 @@ trained and judged under (`env=default` ideal, `env=sim2real` realistic, `env=st
 from __future__ import annotations
 
 import pytest
+import torch
 from hydra import compose, initialize_config_dir
 
 from rip_torchrl.config import CONFIG_DIR, compose_config
 from rip_torchrl.envs.factory import make_base_env
+from rip_torchrl.plant.params import load_plant
 from rip_torchrl.rl.settings import Settings
 
 
@@ -33,6 +35,20 @@ def test_rip_train_trains_on_the_realistic_model():
     ranges = env.randomization.per_parameter
     assert "g" not in ranges and "motor.max_voltage" not in ranges  # known on a rig
     assert ranges["arm.damping"] > ranges["motor.resistance"] > ranges["pendulum.mass"]
+
+
+def test_the_unknown_inductance_preset_is_the_realistic_model_with_half_its_inductances_log_uniform():
+    realistic = make_base_env(compose_config(["env=sim2real"]), batch_size=(4000,))
+    unknown = make_base_env(compose_config(["env=sim2real_unknown_inductance"]), batch_size=(4000,))
+    for env in (realistic, unknown):
+        env.reset()
+    nominal = load_plant("seed_rip").motor.inductance
+    factor = unknown.coefficients.inductance / nominal
+    assert 0.01 - 1e-6 <= factor.min() < 0.011 and factor.max() <= 1.3 + 1e-6
+    assert 0.5 < ((factor >= 0.7) & (factor <= 1.3)).float().mean() < 0.6  # half, plus the log half's share
+    unchanged = unknown.coefficients.resistance, unknown.sensors, unknown.latency_substeps
+    assert torch.equal(unchanged[0], realistic.coefficients.resistance), "the other parameters draw the same"
+    assert unchanged[1:] == (realistic.sensors, realistic.latency_substeps)
 
 
 @pytest.mark.parametrize(("preset", "delay", "ranges"), [("stress", 1, 0.2), ("default", 0, 0.0)])
