@@ -20,6 +20,8 @@ sensors:
 randomization:
   relative_range: 0.0      # every physical parameter scaled by 1 + U(-r, r) per episode
   per_parameter: {}        # e.g. {pendulum.mass: 0.3}
+  log_uniform_factor: {}   # {key: [low, high]}: that parameter times a log-uniform factor instead
+  log_uniform_share: 1.0   # the share of episodes whose log_uniform_factor keys draw that way
   coulomb_friction:         # U(low, high) per episode; the plant YAML has none (Table I: viscous only)
     arm: [0.0, 0.0]         # of the motor's stall torque k_t V_max / R
     pendulum: [0.0, 0.0]    # of the pendulum's gravity torque m g l

@@ -36,6 +36,7 @@ DEFAULT_OVERRIDES = (
     "env.latency=[0.0,0.0]",
     "env.randomization.relative_range=0.0",
     "~env.randomization.per_parameter",
+    "~env.randomization.log_uniform_factor",
 )
 
 

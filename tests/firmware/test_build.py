@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from rip_torchrl.config import ConfigError
+from rip_torchrl.envs.factory import make_base_env
 from rip_torchrl.hil.build import image_path, make_command
 from rip_torchrl.hil.constants import FirmwareConstants, firmware_config
 from rip_torchrl.plant.params import load_plant
@@ -71,6 +72,12 @@ def test_constants_follow_the_env_config_and_name_bad_values():
         FirmwareConstants.from_config(firmware_config(["env.sensors.counts_per_revolution=0"]))
     with pytest.raises(ConfigError, match=r"env\.period"):
         FirmwareConstants.from_config(firmware_config(["env.period=0.0000005", "env.episode_time=0.000001"]))
+
+
+def test_the_firmware_default_config_flies_the_nominal_plant_in_lock_step_with_the_realistic_sensors():
+    env = make_base_env(firmware_config())
+    assert not env.randomization.enabled and not env.has_latency and env.action_delay == 0
+    assert env.sensors.counts_per_revolution == 2048 and not env.sensors.ideal
 
 
 def copy_of_the_reference_policy(directory):
