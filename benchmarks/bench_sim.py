@@ -35,6 +35,7 @@ def bench_dynamics(batch: int, steps: int, repeats: int) -> tuple[float, float, 
     plant = load_plant("seed_rip")
     simulator = Simulator(plant, compile=True)
     k = coefficients(plant)
+    terms = simulator.terms(k)  # as the env hands each step: the nominal plant's one motor model, no Coulomb
     state = torch.zeros(batch, 5)
     state[:, 1] = 3.0
     voltage = torch.full((batch,), 6.0)
@@ -42,7 +43,7 @@ def bench_dynamics(batch: int, steps: int, repeats: int) -> tuple[float, float, 
     def run(n: int) -> None:
         nonlocal state
         for _ in range(n):
-            state = simulator.step(state, voltage, k)
+            state = simulator.step(state, voltage, k, terms=terms)
 
     return _median_rate(run, steps, batch, repeats)
 

@@ -39,7 +39,7 @@ from torchrl.envs import EnvBase
 from rip_torchrl.plant.dynamics import PHYSICAL_KEYS, Coefficients, coefficients_from_physical, physical_vector
 from rip_torchrl.plant.params import PlantParams
 from rip_torchrl.plant.sensors import SensorModel
-from rip_torchrl.plant.simulator import MotorModel, Simulator
+from rip_torchrl.plant.simulator import MotorModel, Simulator, StepTerms
 from rip_torchrl.task.randomization import DomainRandomization
 from rip_torchrl.task.reset import ResetDistribution
 from rip_torchrl.task.reward import RewardWeights, SwingUpReward
@@ -129,6 +129,7 @@ class RotaryPendulumEnv(EnvBase):
         self.state_dtype = dtype
         self._nominal_physical = physical_vector(plant, dtype=torch.float64)
         self._coefficients = self._lump(self._nominal_physical.expand(*self.batch_size, -1))
+        self.step_terms = self.simulator.terms(self._coefficients)
         self._parameter_offsets = torch.zeros(*self.batch_size, len(PHYSICAL_KEYS), dtype=dtype)
         self._latency = torch.full(tuple(self.batch_size), self.latency_substeps[0], dtype=torch.int64)
         # One generator for the whole batch, or one per block of rows (`seed_blocks`).
@@ -261,6 +262,9 @@ class RotaryPendulumEnv(EnvBase):
                 arm_coulomb_friction=self._merged(k.arm_coulomb_friction, friction[:, 0], mask),
                 pendulum_coulomb_friction=self._merged(k.pendulum_coulomb_friction, friction[:, 1], mask),
             )
+        if self.randomization.enabled or self.randomization.draws_coulomb_friction:
+            # once per reset, not per step: which terms the episodes' plants need (a host sync)
+            self.step_terms = self.simulator.terms(self._coefficients)
         low, high = self.latency_substeps
         if high > low:
             latency = self._blockwise(lambda _, rows, generator: torch.randint(low, high + 1, (rows,),
@@ -356,12 +360,13 @@ class RotaryPendulumEnv(EnvBase):
         k: Coefficients,
         held_action: torch.Tensor | None,
         held_substeps: torch.Tensor | None,
+        terms: StepTerms,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """(next state, voltage, terminated, reward) for one period; `held_action` applies for the
         first `held_substeps` substeps (latency)."""
         voltage = applied_action * k.max_voltage.unsqueeze(-1)
         held_voltage = None if held_action is None else (held_action * k.max_voltage.unsqueeze(-1)).squeeze(-1)
-        next_state = self.simulator.step(state, voltage.squeeze(-1), k, held_voltage, held_substeps)
+        next_state = self.simulator.step(state, voltage.squeeze(-1), k, held_voltage, held_substeps, terms)
         terminated = next_state[..., 0:1].abs() > self.plant.arm.limit
         reward = self.reward_function(next_state, action, previous_action, terminated, state, k)
         return next_state, voltage, terminated, reward
@@ -390,7 +395,14 @@ class RotaryPendulumEnv(EnvBase):
             held_action, held_substeps = tensordict["applied_action"], self._latency
             out["applied_action"] = applied
         next_state, voltage, terminated, reward = self._transition(
-            state, applied, action, tensordict["previous_action"], self._coefficients, held_action, held_substeps
+            state,
+            applied,
+            action,
+            tensordict["previous_action"],
+            self._coefficients,
+            held_action,
+            held_substeps,
+            self.step_terms,
         )
         if not bool(torch.isfinite(next_state).all()):
             rows = (~torch.isfinite(next_state).all(-1)).reshape(-1).nonzero().flatten()[:4].tolist()

@@ -136,8 +136,10 @@ def accelerations(
     pendulum_velocity: Tensor,
     motor_torque: Tensor,
     k: Coefficients,
+    coulomb_friction: bool = True,
 ) -> tuple[Tensor, Tensor]:
-    """(ddtheta, ddphi) in rad/s^2 from the 2x2 mass-matrix solve (Cramer's rule)."""
+    """(ddtheta, ddphi) in rad/s^2 from the 2x2 mass-matrix solve (Cramer's rule). Without
+    `coulomb_friction` the Coulomb terms are left out: right (and bit for bit the same) when `k` has none."""
     s = torch.sin(pendulum_angle)
     co = torch.cos(pendulum_angle)
     jp = k.pendulum_pivot_inertia
@@ -146,29 +148,37 @@ def accelerations(
     rhs_arm = (
         motor_torque
         - k.arm_damping * arm_velocity
-        - k.arm_coulomb_friction * torch.tanh(arm_velocity / COULOMB_SMOOTHING_SPEED)
         - 2.0 * jp * s * co * arm_velocity * pendulum_velocity
         + k.coupling * s * pendulum_velocity * pendulum_velocity
     )
     rhs_pendulum = (
-        -k.pendulum_damping * pendulum_velocity
-        - k.pendulum_coulomb_friction * torch.tanh(pendulum_velocity / COULOMB_SMOOTHING_SPEED)
-        + jp * s * co * arm_velocity * arm_velocity
-        + k.gravity_torque * s
+        -k.pendulum_damping * pendulum_velocity + jp * s * co * arm_velocity * arm_velocity + k.gravity_torque * s
     )
+    if coulomb_friction:
+        rhs_arm = rhs_arm - k.arm_coulomb_friction * torch.tanh(arm_velocity / COULOMB_SMOOTHING_SPEED)
+        rhs_pendulum = rhs_pendulum - k.pendulum_coulomb_friction * torch.tanh(
+            pendulum_velocity / COULOMB_SMOOTHING_SPEED
+        )
     det = m11 * jp - m12 * m12
     arm_acceleration = (jp * rhs_arm - m12 * rhs_pendulum) / det
     pendulum_acceleration = (m11 * rhs_pendulum - m12 * rhs_arm) / det
     return arm_acceleration, pendulum_acceleration
 
 
-def state_derivative(state: Tensor, voltage: Tensor, k: Coefficients, quasi_static: bool | Tensor) -> Tensor:
+def has_coulomb_friction(k: Coefficients) -> bool:
+    """Whether any row of `k` has a Coulomb friction (reads the tensors: a host sync)."""
+    return bool(k.arm_coulomb_friction.any()) or bool(k.pendulum_coulomb_friction.any())
+
+
+def state_derivative(
+    state: Tensor, voltage: Tensor, k: Coefficients, quasi_static: bool | Tensor, coulomb_friction: bool = True
+) -> Tensor:
     """d(state)/dt for state [..., 5] and amplifier voltage [...] (already saturated).
 
     With `quasi_static` the current is the algebraic (V - k_e dtheta)/R and its
     derivative is reported as zero; the stored current component is ignored.
     A bool tensor [...] chooses that per row (a randomized batch whose rows'
-    L/R fall either side of the integration substep).
+    L/R fall either side of the integration substep). `coulomb_friction`: see `accelerations`.
     """
     _, phi, dtheta, dphi, current = state.unbind(-1)
     if isinstance(quasi_static, Tensor):
@@ -181,7 +191,7 @@ def state_derivative(state: Tensor, voltage: Tensor, k: Coefficients, quasi_stat
         current_rate = torch.zeros_like(current)
     else:
         current_rate = (voltage - k.resistance * current - k.back_emf_constant * dtheta) / k.inductance
-    ddtheta, ddphi = accelerations(phi, dtheta, dphi, k.torque_constant * current, k)
+    ddtheta, ddphi = accelerations(phi, dtheta, dphi, k.torque_constant * current, k, coulomb_friction)
     return torch.stack((dtheta, dphi, ddtheta, ddphi, current_rate), dim=-1)
 
 

@@ -19,12 +19,18 @@ Motor models:
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import torch
 from torch import Tensor
 
-from rip_torchrl.plant.dynamics import Coefficients, quasi_static_current, saturate_voltage, state_derivative
+from rip_torchrl.plant.dynamics import (
+    Coefficients,
+    has_coulomb_friction,
+    quasi_static_current,
+    saturate_voltage,
+    state_derivative,
+)
 from rip_torchrl.plant.params import PlantParams
 
 MotorModel = Literal["auto", "dynamic", "quasi_static"]
@@ -42,12 +48,14 @@ def rk4_advance(
     quasi_static: bool | Tensor,
     held_voltage: Tensor | None = None,
     held_substeps: Tensor | None = None,
+    coulomb_friction: bool = True,
 ) -> Tensor:
     """State after `period` seconds of `voltage` (V, saturated here), in `substeps` RK4 steps.
 
     With `held_voltage` and `held_substeps` ([...], int) the first `held_substeps` substeps still apply
     `held_voltage` (the previous period's): a measurement-to-actuation latency of that many substeps.
-    `quasi_static` is one motor model for every row or a bool tensor [...] of each row's.
+    `quasi_static` is one motor model for every row or a bool tensor [...] of each row's;
+    `coulomb_friction=False` leaves out the Coulomb terms of a `k` that has none.
     """
     new_voltage = saturate_voltage(voltage, k)
     if held_voltage is not None:
@@ -57,10 +65,10 @@ def rk4_advance(
         voltage = (
             new_voltage if held_voltage is None else torch.where(substep < held_substeps, held_voltage, new_voltage)
         )
-        k1 = state_derivative(state, voltage, k, quasi_static)
-        k2 = state_derivative(state + (0.5 * h) * k1, voltage, k, quasi_static)
-        k3 = state_derivative(state + (0.5 * h) * k2, voltage, k, quasi_static)
-        k4 = state_derivative(state + h * k3, voltage, k, quasi_static)
+        k1 = state_derivative(state, voltage, k, quasi_static, coulomb_friction)
+        k2 = state_derivative(state + (0.5 * h) * k1, voltage, k, quasi_static, coulomb_friction)
+        k3 = state_derivative(state + (0.5 * h) * k2, voltage, k, quasi_static, coulomb_friction)
+        k4 = state_derivative(state + h * k3, voltage, k, quasi_static, coulomb_friction)
         state = state + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
     if isinstance(quasi_static, Tensor):
         current = torch.where(quasi_static, quasi_static_current(state[..., 2], voltage, k), state[..., 4])
@@ -69,6 +77,14 @@ def rk4_advance(
         current = quasi_static_current(state[..., 2], voltage, k)
         state = torch.cat((state[..., :4], current.unsqueeze(-1)), dim=-1)
     return state
+
+
+class StepTerms(NamedTuple):
+    """Which terms a step of coefficients `k` needs (`Simulator.terms`): `quasi_static` one motor model
+    for every row or a bool tensor [...] of each row's, `coulomb_friction` whether any row has one."""
+
+    quasi_static: bool | Tensor
+    coulomb_friction: bool
 
 
 class Simulator:
@@ -133,8 +149,24 @@ class Simulator:
         k: Coefficients,
         held_voltage: Tensor | None = None,
         held_substeps: Tensor | None = None,
+        terms: StepTerms | None = None,
     ) -> Tensor:
         """State [..., 5] after one period of `voltage` [...] (V) with coefficients `k`; with
-        `held_voltage` [...] (V) applied for the first `held_substeps` [...] substeps (a latency)."""
-        quasi_static = (k.inductance < self.substep * k.resistance) if self.per_row_motor_model else self.quasi_static
-        return self._advance(state, voltage, k, self.period, self.substeps, quasi_static, held_voltage, held_substeps)
+        `held_voltage` [...] (V) applied for the first `held_substeps` [...] substeps (a latency).
+        `terms`: `self.terms(k)`, read once where `k` changes (else every term, each row's motor model)."""
+        if terms is None:
+            terms = StepTerms(self._quasi_static_rows(k), coulomb_friction=True)
+        return self._advance(state, voltage, k, self.period, self.substeps, terms.quasi_static, held_voltage,
+                             held_substeps, terms.coulomb_friction)  # fmt: skip
+
+    def terms(self, k: Coefficients) -> StepTerms:
+        """The terms every step with `k` needs: one motor model where all rows share it (a mixed batch
+        computes both current forms), the Coulomb terms only where a row has friction. It reads the
+        tensors (a host sync), so call it when `k` changes, not per step."""
+        quasi_static = self._quasi_static_rows(k)
+        if isinstance(quasi_static, Tensor) and bool((quasi_static == quasi_static.flatten()[0]).all()):
+            quasi_static = bool(quasi_static.flatten()[0])
+        return StepTerms(quasi_static, has_coulomb_friction(k))
+
+    def _quasi_static_rows(self, k: Coefficients) -> bool | Tensor:
+        return (k.inductance < self.substep * k.resistance) if self.per_row_motor_model else self.quasi_static

@@ -11,7 +11,7 @@ from rip_torchrl.envs.factory import make_base_env, make_env
 from rip_torchrl.envs.rotary_pendulum import PRIVILEGED_DIM, TRUE_STATE_KEYS
 from rip_torchrl.interface.observation import OBSERVATION_KEYS
 from rip_torchrl.plant.dynamics import PHYSICAL_KEYS
-from rip_torchrl.plant.simulator import rk4_advance
+from rip_torchrl.plant.simulator import StepTerms, rk4_advance
 
 SIM2REAL = ["env=sim2real", "env.sensors.angle_noise_std=0.001"]
 
@@ -341,3 +341,18 @@ def test_privileged_holds_the_true_state_parameters_and_latency():
         1 + privileged[:, width + PHYSICAL_KEYS.index("pendulum.com")]) * (
         1 + privileged[:, width + PHYSICAL_KEYS.index("arm.length")]), rtol=1e-5, atol=1e-6)  # fmt: skip
     assert privileged[:, width + PHYSICAL_KEYS.index("g")].abs().max() == 0  # g is known in the realistic model
+
+
+def test_each_reset_tells_the_simulator_which_terms_the_episodes_need():
+    # the nominal plant: one motor model and no Coulomb terms in every step (the fast path)
+    nominal = _env(batch_size=(4,), transformed=False)
+    nominal.reset()
+    assert nominal.step_terms == StepTerms(quasi_static=False, coulomb_friction=False)
+    rubbing = _env(["env.randomization.coulomb_friction.arm=[0.01,0.02]"], (4,), transformed=False)
+    rubbing.reset()
+    assert rubbing.step_terms.coulomb_friction
+    # half of sim2real's inductances log-uniform from 2.5 mH: rows either side of the substep, each its own
+    realistic = make_base_env(compose_config(["env=sim2real"]), batch_size=(64,))
+    realistic.reset()
+    k = realistic.coefficients
+    assert torch.equal(realistic.step_terms.quasi_static, k.inductance < realistic.simulator.substep * k.resistance)

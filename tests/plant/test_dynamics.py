@@ -13,7 +13,7 @@ from rip_torchrl.plant.dynamics import (
     mechanical_energy,
     state_derivative,
 )
-from rip_torchrl.plant.simulator import Simulator
+from rip_torchrl.plant.simulator import Simulator, StepTerms
 
 f64 = torch.float64
 
@@ -272,3 +272,27 @@ class TestMotorModels:
         current_ratio = (dynamic[4] / quasi[4]).item()
         print(f"seed current after 20 ms: {current_ratio:.3f} of its quasi-static value")
         assert current_ratio == pytest.approx(1 - math.exp(-0.02 / seed_plant.electrical_time_constant), rel=0.05)
+
+
+def test_a_step_told_which_terms_its_rows_need_is_the_full_step_bit_for_bit(seed_plant):
+    """`Simulator.terms(k)` reads the coefficients once (at a reset) and says which terms every step needs:
+    one motor model when all rows share it, the per-row choice only for a mixed batch, and the Coulomb terms
+    only where a row has friction. A step told so is the full step's value, bit for bit."""
+    simulator = Simulator(seed_plant)
+    k_slow = coefficients(seed_plant, f64)
+    k_fast = coefficients(seed_plant.replace(**{"motor.inductance": 0.0025}), f64)
+    slow, fast = (type(k_slow)(*(value.expand(3).clone() for value in k)) for k in (k_slow, k_fast))
+    mixed = type(k_slow)(*(torch.stack((a, b, a)) for a, b in zip(k_slow, k_fast, strict=True)))
+    rubbing = mixed._replace(pendulum_coulomb_friction=torch.tensor([0.0, 0.0, 0.001], dtype=f64))
+    assert simulator.terms(slow) == StepTerms(quasi_static=False, coulomb_friction=False)
+    assert simulator.terms(fast) == StepTerms(quasi_static=True, coulomb_friction=False)
+    assert torch.equal(simulator.terms(mixed).quasi_static, torch.tensor([False, True, False]))
+    assert simulator.terms(rubbing).coulomb_friction
+    states = torch.tensor([[0.1, 3.0, 1.0, -2.0, 0.3]], dtype=f64).expand(3, 5)
+    voltages = torch.tensor([12.0, -7.0, 3.0], dtype=f64)
+    for k in (slow, fast, mixed, rubbing):
+        told, full = states, states
+        for _ in range(50):
+            told = simulator.step(told, voltages, k, terms=simulator.terms(k))
+            full = simulator.step(full, voltages, k)
+        assert torch.equal(told, full)
