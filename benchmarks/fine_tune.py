@@ -32,6 +32,7 @@ from rip_torchrl.envs.factory import make_env
 from rip_torchrl.evaluation.cli import compose_eval_config
 from rip_torchrl.evaluation.policies import load_policy
 from rip_torchrl.evaluation.rollout import run_episodes
+from rip_torchrl.evaluation.selection import selected_seed_run
 from rip_torchrl.plant.params import load_plant
 from rip_torchrl.rl.fine_tune import load_initial_agent
 
@@ -73,7 +74,8 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=20000)
     parser.add_argument("--scratch", type=int, default=0, help="frames of one from-scratch run (0: none)")
     parser.add_argument("--out", type=Path, default=Path("outputs/bench_fine_tune"))
-    parser.add_argument("--source", type=Path, default=REFERENCE / "training_run")
+    # the shipped run's seed whose actor the selection chose (its agent.pt)
+    parser.add_argument("--source", type=Path, default=selected_seed_run(REFERENCE / "training_run"))
     parser.add_argument("--hold", type=int, default=0, help="train.actor_hold_frames of the fine-tuning runs")
     parser.add_argument(
         "--extra",

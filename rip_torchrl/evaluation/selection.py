@@ -164,6 +164,15 @@ def select_actor(
     return selected
 
 
+def selected_seed_run(run: Path) -> Path:
+    """The run directory (`run` itself, or a vectorized run's seed_<n>/) holding the selected actor: its
+    config, logs and agent.pt. Found on disk, so it holds wherever the run directory was moved to."""
+    found = [directory for directory in seed_run_directories(run) if (directory / SELECTED_FILE).is_file()]
+    if len(found) != 1:
+        raise SelectionError(f"{run}: {len(found)} directories hold a {SELECTED_FILE} (select an actor first)")
+    return found[0]
+
+
 def selected_actor(run: Path) -> Path:
     """The file an earlier `select_actor(run, ...)` selected."""
     record = Path(run) / SELECTION_FILE

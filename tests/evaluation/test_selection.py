@@ -22,10 +22,12 @@ from rip_torchrl.evaluation.selection import (
     seed_run_directories,
     select_actor,
     selected_actor,
+    selected_seed_run,
 )
 from rip_torchrl.rl import checkpoint
 
-REFERENCE_RUN = Path(__file__).resolve().parents[2] / "export" / "reference" / "training_run"
+# The shipped reference run's seed whose actor the selection chose (a vectorized run holds seed_<n>/ each).
+REFERENCE_RUN = selected_seed_run(Path(__file__).resolve().parents[2] / "export" / "reference" / "training_run")
 
 
 def _run_with(tmp_path: Path, source: Path, files: tuple[str, ...]) -> Path:
@@ -89,6 +91,7 @@ def test_the_selection_ships_the_robust_actor_and_gates_out_one_that_cannot_bala
     assert selected == tmp_path / "seed_1" / SELECTED_FILE
     assert selected.read_bytes() == (tmp_path / "seed_1" / "best.pt").read_bytes()
     assert selected_actor(tmp_path) == selected
+    assert selected_seed_run(tmp_path) == tmp_path / "seed_1", "its config, logs and agent.pt"
     record = json.loads((tmp_path / SELECTION_FILE).read_text())
     assert record["seed"] == 1 and record["episodes"] == 4
     by_path = {Path(entry["path"]).parent.name: entry for entry in record["candidates"]}

@@ -18,6 +18,7 @@ from rip_torchrl.config import build_dataclass, compose_config
 from rip_torchrl.envs.factory import make_env
 from rip_torchrl.evaluation import cli as rip_eval
 from rip_torchrl.evaluation.policies import load_policy
+from rip_torchrl.evaluation.selection import selected_seed_run
 from rip_torchrl.resources import PLANT_CONFIG_DIR, REFERENCE_POLICY_DIR
 from rip_torchrl.rl import checkpoint
 from rip_torchrl.rl.agents import AlgoConfig, make_actor, make_critic, make_loss
@@ -465,7 +466,7 @@ def test_init_from_a_missing_or_mismatched_agent_is_one_line(tmp_path, source_ru
 def test_the_training_evaluation_scores_an_actor_as_rip_eval_does(tmp_path):
     """rip-train's evaluation (the averaged actor, seeded resets of the training's env) gives the success rate
     `rip-eval` gives the same actor on the same resets: one rule, held from the swing-up to the end."""
-    best = REFERENCE_POLICY_DIR / "training_run" / "best.pt"
+    best = selected_seed_run(REFERENCE_POLICY_DIR / "training_run") / "best.pt"
     env = make_env(compose_config(["env=sim2real"]), batch_size=(20,))
     eval_return, success = evaluate(env, load_policy("checkpoint", best, env).actor, seed=7)
     overrides = ["policy=checkpoint", f"path={best}", "env=sim2real", "episodes=20", "seed=7"]
