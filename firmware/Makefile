@@ -70,8 +70,11 @@ HOST_DIR := $(BUILD)/host-$(PRECISION)
 
 .PHONY: all qemu stm32f4 host-test qemu-test check harnesses plugin clean FORCE
 
-# Each build directory remembers what it was built from; a different policy or config rebuilds it.
-BUILD_KEY := $(abspath $(POLICY_DIR)) $(PRECISION) $(CONFIG) $(BOARD_FLAGS)
+# Each build directory remembers what it was built from; a different policy or config rebuilds it. The policy
+# by its contents, not only its files' times: a policy set copied in with `cp -a` keeps times older than the
+# object it replaces.
+POLICY_HASH := $(shell cat $(POLICY_SOURCE) $(POLICY_DIR)/rip_policy.h 2>/dev/null | sha256sum | cut -c1-16)
+BUILD_KEY := $(abspath $(POLICY_DIR)) $(POLICY_HASH) $(PRECISION) $(CONFIG) $(BOARD_FLAGS)
 .PRECIOUS: %/build.key
 %/build.key: FORCE
 	@mkdir -p $(@D)

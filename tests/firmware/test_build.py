@@ -3,9 +3,12 @@ the numbers and fails above it); the constants header carries the plant file's v
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -96,6 +99,24 @@ def build_policy_object(policy_dir, build_dir):
 def test_a_policy_set_as_exported_builds(tmp_path):
     result = build_policy_object(copy_of_the_reference_policy(tmp_path / "policy"), tmp_path / "build")
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+@pytest.mark.skipif(not (REFERENCE_POLICY_DIR / "manifest.json").is_file(), reason="export/reference not shipped")
+def test_another_policy_copied_in_with_older_file_times_rebuilds_the_policy_object(tmp_path):
+    # `cp -a`, `rsync -a` or an unpacked archive keep the files' old times: make's timestamps alone once
+    # linked the previous policy into rip-hil's firmware without a word
+    policy, build = copy_of_the_reference_policy(tmp_path / "policy"), tmp_path / "build"
+    assert build_policy_object(policy, build).returncode == 0
+    built = (build / "qemu-f32" / "rip_policy.o").read_bytes()
+    other = tmp_path / "other"
+    subprocess.run([sys.executable, "-m", "rip_torchrl.hil.policy_sources", "--out", str(other)], check=True)
+    an_hour_ago = time.time() - 3600
+    for name in ("rip_policy.h", "rip_policy_f32.c", "manifest.json"):
+        shutil.copyfile(other / name, policy / name)
+        os.utime(policy / name, (an_hour_ago, an_hour_ago))
+    result = build_policy_object(policy, build)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert (build / "qemu-f32" / "rip_policy.o").read_bytes() != built, "the object of the policy copied in"
 
 
 @pytest.mark.skipif(not (REFERENCE_POLICY_DIR / "manifest.json").is_file(), reason="export/reference not shipped")
