@@ -19,8 +19,8 @@ $(STAMP): pyproject.toml
 train: $(STAMP)
 	$(BIN)/rip-train
 
-# The shipped reference policy (INTERFACES.md): TD3 on the default config (plant=seed_rip), seed 0 (or seeds
-# S..S+K-1 in one process with REFERENCE_SEED=S REFERENCE_SEEDS=K), trained into export/reference/training_run (its config, logs
+# The shipped reference policy (INTERFACES.md): TD3 on the default config (plant=seed_rip), seeds 0-3 in one
+# process (REFERENCE_SEED=S REFERENCE_SEEDS=K: seeds S..S+K-1), trained into export/reference/training_run (its config, logs
 # and actors are shipped, last.pt is not); the actor to ship chosen among every seed's best.pt, final actor and their
 # weight average on resets no training evaluated (benchmarks/select_reference.py, docs/evaluation.md); that
 # actor refined on the swing-ups a search rescues where it fails (benchmarks/distil_rescues.py: distilled.pt)
@@ -29,7 +29,7 @@ train: $(STAMP)
 # firmware in QEMU on the realistic model. env.compile_dynamics only makes the env step faster.
 REFERENCE_RUN := export/reference/training_run
 REFERENCE_SEED := 0
-REFERENCE_SEEDS := 1
+REFERENCE_SEEDS := 4
 reference: $(STAMP) toolchain
 	$(BIN)/rip-train seed=$(REFERENCE_SEED) env.compile_dynamics=true train.vectorized_seeds=$(REFERENCE_SEEDS) \
 		hydra.run.dir=$(REFERENCE_RUN)

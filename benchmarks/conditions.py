@@ -24,7 +24,16 @@ CONDITIONS: dict[str, list[str]] = {
         "env.sensors.counts_per_revolution=2048",
     ],
     "realistic model (`env=sim2real`)": ["env=sim2real"],
+    # sim2real's inductance split in two: Table I's 0.25 H +-30 % (what sim2real drew before 2026-12-24),
+    # and a motor of a few mH (what Table I's figure may be a slip for).
+    "realistic model, Table I's inductance (0.25 H +-30 %)": ["env=sim2real", "~env.randomization.log_uniform_factor"],
+    "realistic model, a 5 mH motor": [
+        "env=sim2real",
+        "~env.randomization.log_uniform_factor",
+        "plant.motor.inductance=0.005",
+    ],
     "stress test (`env=stress`: +-20 %, 2048 counts, 1 step delay)": ["env=stress"],
+    "stress test, a 5 mH motor": ["env=stress", "plant.motor.inductance=0.005"],
     # The paper's 5 s episode puts the catch's settling inside the steady window (t = 3-5 s); in 10 s episodes
     # the window is t = 8-10 s, so these rows tell a slowly settling balance from a limit cycle.
     "ideal sensors, nominal plant, 10 s episodes": ["env=default", "env.episode_time=10"],

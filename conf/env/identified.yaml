@@ -16,7 +16,9 @@ randomization:
     pendulum.inertia: 0.03
     pendulum.damping: 0.05
     motor.resistance: 0.15     # measured, but copper heats up in use
-    motor.inductance: 0.05
+    motor.inductance: 0.05       # measured by the fit
     motor.torque_constant: 0.03
     motor.back_emf_constant: 0.03
     motor.rotor_inertia: 0.03
+  log_uniform_factor:           # sim2real's decade-wide draw, narrowed to the fit's 5 %
+    motor.inductance: [0.95, 1.05]

@@ -30,3 +30,10 @@ randomization:
     motor.torque_constant: 0.1    # datasheet tolerance, magnet temperature
     motor.back_emf_constant: 0.1  # the same magnet: the same tolerance
     motor.rotor_inertia: 0.15     # datasheet, gearbox and coupling not included
+  # Table I's inductance, 0.2509 H (L/R 37 ms), may be a slip for mH: a few mH is usual for a motor this
+  # size, and a policy trained on 0.25 H +-30 % alone relies on that lag (about 55 % of realistic episodes at
+  # a few mH, BENCHMARKS.md 2026-12-24). So half of the episodes keep the 30 % above, the other half draw it
+  # log-uniformly from 2.5 mH to 0.33 H (each env row runs the motor model its own L/R needs).
+  log_uniform_factor:
+    motor.inductance: [0.01, 1.3]
+  log_uniform_share: 0.5

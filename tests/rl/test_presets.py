@@ -37,18 +37,25 @@ def test_rip_train_trains_on_the_realistic_model():
     assert ranges["arm.damping"] > ranges["motor.resistance"] > ranges["pendulum.mass"]
 
 
-def test_the_unknown_inductance_preset_is_the_realistic_model_with_half_its_inductances_log_uniform():
+def test_the_realistic_model_draws_half_its_inductances_log_uniformly_from_2_5_mh_to_0_33_h():
+    # Table I's 0.2509 H may be a slip for mH: a policy trained on 0.25 H +-30 % alone held ~55 % at a few mH
     realistic = make_base_env(compose_config(["env=sim2real"]), batch_size=(4000,))
-    unknown = make_base_env(compose_config(["env=sim2real_unknown_inductance"]), batch_size=(4000,))
-    for env in (realistic, unknown):
+    trusted = make_base_env(compose_config(["env=sim2real", "~env.randomization.log_uniform_factor"]), (4000,))
+    for env in (realistic, trusted):
         env.reset()
     nominal = load_plant("seed_rip").motor.inductance
-    factor = unknown.coefficients.inductance / nominal
+    factor = realistic.coefficients.inductance / nominal
     assert 0.01 - 1e-6 <= factor.min() < 0.011 and factor.max() <= 1.3 + 1e-6
     assert 0.5 < ((factor >= 0.7) & (factor <= 1.3)).float().mean() < 0.6  # half, plus the log half's share
-    unchanged = unknown.coefficients.resistance, unknown.sensors, unknown.latency_substeps
-    assert torch.equal(unchanged[0], realistic.coefficients.resistance), "the other parameters draw the same"
-    assert unchanged[1:] == (realistic.sensors, realistic.latency_substeps)
+    assert torch.equal(realistic.coefficients.resistance, trusted.coefficients.resistance), "the rest draw the same"
+    assert (realistic.sensors, realistic.latency_substeps) == (trusted.sensors, trusted.latency_substeps)
+
+
+def test_an_identified_plant_knows_its_inductance_to_five_percent():
+    env = make_base_env(compose_config(["env=identified"]), batch_size=(2000,))
+    env.reset()
+    factor = env.coefficients.inductance / load_plant("seed_rip").motor.inductance
+    assert factor.min() >= 0.95 - 1e-6 and factor.max() <= 1.05 + 1e-6
 
 
 @pytest.mark.parametrize(("preset", "delay", "ranges"), [("stress", 1, 0.2), ("default", 0, 0.0)])

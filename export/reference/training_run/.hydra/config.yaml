@@ -76,6 +76,18 @@ env:
       motor.torque_constant: 0.1
       motor.back_emf_constant: 0.1
       motor.rotor_inertia: 0.15
+    coulomb_friction:
+      arm:
+      - 0.0
+      - 0.0
+      pendulum:
+      - 0.0
+      - 0.0
+    log_uniform_factor:
+      motor.inductance:
+      - 0.01
+      - 1.3
+    log_uniform_share: 0.5
 algo:
   name: td3
   gamma: 0.99
@@ -90,6 +102,7 @@ algo:
   hidden_sizes:
   - 64
   - 64
+  critic_hidden_sizes: []
   critic_layer_norm: true
   actor_average_tau: 0.00025
   smoothness_spatial_weight: 1.0
@@ -103,11 +116,12 @@ algo:
   - 0.3
   - 0.0
   critic_privileged: true
+  anchor_weight: 0.0
 collector:
   num_envs: 16
   frames_per_batch: 64
   compile_dynamics: true
-  init_random_frames: 5000
+  init_random_frames: 5056
   updates_per_frame: 2.0
   upright_start_fraction: 0.5
   upright_start_pendulum_angle:
@@ -119,10 +133,12 @@ collector:
   upright_start_pendulum_velocity:
   - -4.0
   - 4.0
+  edge_weighted_randomization: false
 replay_buffer:
   capacity: 1000000
   batch_size: 128
   n_steps: 1
+  mirror_fraction: 0.0
 optim:
   actor_lr: 0.001
   critic_lr: 0.001
@@ -137,7 +153,7 @@ init_from_replay_buffer: false
 train:
   max_episodes: 1000
   window: 10
-  stop_return: 500
+  stop_return: .inf
   stop_success_rate: 1.0
   max_frames: 250000
   eval_every_frames: 10000
@@ -146,3 +162,4 @@ train:
   threads: 1
   compile_update: true
   actor_hold_frames: 0
+  vectorized_seeds: 4

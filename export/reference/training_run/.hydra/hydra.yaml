@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: /tmp/exp/gate_s0
+    dir: export/reference/training_run
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -22,8 +22,15 @@ hydra:
     max_batch_size: null
     params: null
   help:
-    app_name: ${hydra.job.name}
-    header: '${hydra.help.app_name} is powered by Hydra.
+    app_name: rip-train
+    header: 'rip-train: TD3 (or DDPG, SAC) swing-up and balance of a rotary inverted
+      pendulum; a run writes outputs/<date>/<time>/ (README.md: Training).
+
+      rip-train seed=1 plant=qube_servo2 train.max_frames=150000 | rip-train resume=<run
+      dir> | rip-train -m seed=0,1,2
+
+      Options are key=value overrides of the config below; groups choose a preset
+      (group=option).
 
       '
     footer: 'Powered by Hydra (https://hydra.cc)
@@ -121,20 +128,17 @@ hydra:
   output_subdir: ${hydra_subdir_unless_resume:${resume}}
   overrides:
     hydra:
-    - hydra.run.dir=/tmp/exp/gate_s0
+    - hydra.run.dir=export/reference/training_run
     - hydra.mode=RUN
     task:
     - seed=0
     - env.compile_dynamics=true
-    - reward=default
-    - +reward.upright_arm_angle=0.4
-    - +reward.upright_action=0.04
-    - +reward.upright_action_change=0.09
-    - train.stop_return=500
+    - train.vectorized_seeds=4
+    - env=sim2real_unknown_inductance
   job:
     name: train
     chdir: null
-    override_dirname: +reward.upright_action=0.04,+reward.upright_action_change=0.09,+reward.upright_arm_angle=0.4,env.compile_dynamics=true,reward=default,seed=0,train.stop_return=500
+    override_dirname: env.compile_dynamics=true,env=sim2real_unknown_inductance,seed=0,train.vectorized_seeds=4
     id: ???
     num: ???
     config_name: config
@@ -148,26 +152,26 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /tmp/w3
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /tmp/w3/conf
+    - path: /work/main/conf
       schema: file
       provider: main
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /tmp/exp/gate_s0
+    output_dir: export/reference/training_run
     choices:
       logger: csv
       optim: default
       replay_buffer: default
       collector: default
       algo: td3
-      env: sim2real
-      reward: default
+      env: sim2real_unknown_inductance
+      reward: gated
       plant: seed_rip
       hydra/env: default
       hydra/callbacks: null

@@ -1,7 +1,4 @@
 - seed=0
 - env.compile_dynamics=true
-- reward=default
-- +reward.upright_arm_angle=0.4
-- +reward.upright_action=0.04
-- +reward.upright_action_change=0.09
-- train.stop_return=500
+- train.vectorized_seeds=4
+- env=sim2real_unknown_inductance

@@ -1,0 +1,61 @@
+"""A policy under each perturbation of the independent simulator's list (issue 16), one at a time, then all at
+once, with Table I's motor and with a 5 mH one: one Markdown table of success rates.
+
+    python benchmarks/one_at_a_time.py --path export/reference/actor.onnx
+    python benchmarks/one_at_a_time.py --path export/reference/actor.onnx --update export/reference/README.md
+
+Each cell is `rip-eval policy=<policy> path=<path> episodes=<N> env=default <perturbation> <motor>`: ideal
+sensors, the nominal plant and no latency unless the perturbation adds one. Table I's 0.2509 H (L/R 37 ms) may
+be a slip for mH, and another simulator may model the motor either way, so every row is flown with both.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from conditions import condition_summary
+from report import replace_block
+
+PERTURBATIONS: dict[str, list[str]] = {
+    "none (ideal sensors, nominal plant)": [],
+    "one step of action delay": ["env.action_delay=1"],
+    "every parameter +-10 %": ["env.randomization.relative_range=0.1"],
+    "every parameter +-20 %": ["env.randomization.relative_range=0.2"],
+    "2048-count encoders, 50 Hz velocity filter": ["env.sensors.counts_per_revolution=2048"],
+    "all three: +-20 %, 2048 counts, one step of delay (the stress test)": [
+        "env.randomization.relative_range=0.2",
+        "env.sensors.counts_per_revolution=2048",
+        "env.action_delay=1",
+    ],
+}
+MOTORS: dict[str, list[str]] = {"Table I's motor (L = 0.25 H)": [], "a 5 mH motor": ["plant.motor.inductance=0.005"]}
+
+
+def table(policy: str, path: str, episodes: int, plant: str | None = None) -> list[str]:
+    rows = ["| perturbation | " + " | ".join(MOTORS) + " |", "|---|" + "---|" * len(MOTORS)]
+    for name, overrides in PERTURBATIONS.items():
+        rates = [
+            condition_summary(policy, path, episodes, ["env=default", *overrides, *motor], plant)["success"]["rate"]
+            for motor in MOTORS.values()
+        ]
+        rows.append(f"| {name} | " + " | ".join(f"{100 * rate:.0f} %" for rate in rates) + " |")
+        print(rows[-1], flush=True)
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--policy", default="onnx", help="rip-eval's policy kind: checkpoint | onnx | int8 | c")
+    parser.add_argument("--path", required=True)
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--plant", default=None, help="conf/plant/<name>.yaml (default: as conditions.py)")
+    parser.add_argument("--update", type=Path, default=None, help="rewrite the table block in this Markdown file")
+    args = parser.parse_args()
+    rows = table(args.policy, args.path, args.episodes, args.plant)
+    if args.update is not None:
+        replace_block(args.update, "one-at-a-time", rows)
+
+
+if __name__ == "__main__":
+    main()
