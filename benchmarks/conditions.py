@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 from report import replace_block
@@ -77,8 +78,9 @@ def table(policy: str, path: str, episodes: int, plant: str | None = None) -> li
     return rows
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def table_cli(description: str, make_table: Callable[[str, str, int, str | None], list[str]], block: str) -> None:
+    """The command line of a benchmark that tables one policy: print the rows, `--update` a Markdown block."""
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--policy", default="onnx", help="rip-eval's policy kind: checkpoint | onnx | int8 | c")
     parser.add_argument("--path", required=True)
     parser.add_argument("--episodes", type=int, default=100)
@@ -86,10 +88,10 @@ def main() -> None:
                         help="conf/plant/<name>.yaml (default: a checkpoint's own plant, else rip-eval's)")  # fmt: skip
     parser.add_argument("--update", type=Path, default=None, help="rewrite the table block in this Markdown file")
     args = parser.parse_args()
-    rows = table(args.policy, args.path, args.episodes, args.plant)
+    rows = make_table(args.policy, args.path, args.episodes, args.plant)
     if args.update is not None:
-        replace_block(args.update, "conditions", rows)
+        replace_block(args.update, block, rows)
 
 
 if __name__ == "__main__":
-    main()
+    table_cli(__doc__.splitlines()[0], table, "conditions")

@@ -11,11 +11,7 @@ be a slip for mH, and another simulator may model the motor either way, so every
 
 from __future__ import annotations
 
-import argparse
-from pathlib import Path
-
-from conditions import condition_summary
-from report import replace_block
+from conditions import condition_summary, table_cli
 
 PERTURBATIONS: dict[str, list[str]] = {
     "none (ideal sensors, nominal plant)": [],
@@ -44,18 +40,5 @@ def table(policy: str, path: str, episodes: int, plant: str | None = None) -> li
     return rows
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--policy", default="onnx", help="rip-eval's policy kind: checkpoint | onnx | int8 | c")
-    parser.add_argument("--path", required=True)
-    parser.add_argument("--episodes", type=int, default=100)
-    parser.add_argument("--plant", default=None, help="conf/plant/<name>.yaml (default: as conditions.py)")
-    parser.add_argument("--update", type=Path, default=None, help="rewrite the table block in this Markdown file")
-    args = parser.parse_args()
-    rows = table(args.policy, args.path, args.episodes, args.plant)
-    if args.update is not None:
-        replace_block(args.update, "one-at-a-time", rows)
-
-
 if __name__ == "__main__":
-    main()
+    table_cli(__doc__.splitlines()[0], table, "one-at-a-time")
