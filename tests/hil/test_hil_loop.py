@@ -98,12 +98,13 @@ def test_lock_step_episodes_from_seeded_resets(firmware, plant_env):
 def test_a_blocked_arm_under_full_drive_latches_the_encoder_fault(firmware, plant_env):
     """The arm a million times heavier (blocked, or an unplugged encoder reading a constant): the policy's
     swing-up drives at full voltage, the arm count never changes, and after 200 ms the firmware latches
-    ENCODER and sends 0 V instead of driving on blind."""
+    ENCODER and sends 0 V instead of driving on blind. The pendulum starts 0.3 rad from hanging, where a
+    swing-up policy drives hard (at rest exactly hanging, the reference waits a moment)."""
     session = HilSession(firmware.link, firmware.ready, plant_env, seed=0)
     nominal = Coefficients(*(value.reshape(()) for value in plant_env.coefficients))
     blocked = EpisodeConditions(nominal._replace(arm_side_inertia=nominal.arm_side_inertia * 1e6))
-    hanging = torch.tensor([0.0, np.pi, 0.0, 0.0, 0.0])
-    episode = session.run_episode(hanging, steps=120, conditions=blocked)
+    off_hanging = torch.tensor([0.0, np.pi - 0.3, 0.0, 0.0, 0.0])
+    episode = session.run_episode(off_hanging, steps=120, conditions=blocked)
     assert [report.faults for report in episode.faults] == [Fault.ENCODER]
     faulted = int((episode.firmware_states == State.FAULT).nonzero()[0])
     assert 40 <= faulted <= 60, "RIP_STALL_STEPS (200 ms) after the drive reached half the supply"
