@@ -112,11 +112,7 @@ def replica_env(cfg, env, failures: Failures, copies: int):
 
     def reset_to_failed(tensordict, **kwargs):
         out = original_reset(tensordict, **kwargs)
-        replica.base_env._coefficients = coefficients
-        # The env picks each step's motor model at reset from its own coefficients: a replayed 2.5 mH motor
-        # must run the quasi-static model its episode ran, not the explicit one (stiff, non-finite states).
-        replica.base_env.step_terms = replica.base_env.simulator.terms(coefficients)
-        replica.base_env._latency = latency
+        replica.base_env.replay_plants(coefficients, latency)
         return out
 
     replica.base_env._reset = reset_to_failed

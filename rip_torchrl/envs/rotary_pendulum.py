@@ -228,6 +228,13 @@ class RotaryPendulumEnv(EnvBase):
         """The lumped plant constants in use, one row per env (domain randomization changes them at reset)."""
         return self._coefficients
 
+    def replay_plants(self, coefficients: Coefficients, latency_substeps: torch.Tensor) -> None:
+        """Fly every row on the given lumped plant and latency [*batch] until the next randomized reset: how a
+        recorded episode is replayed. The motor model each step runs follows these plants, as after a reset."""
+        self._coefficients = coefficients
+        self.step_terms = self.simulator.terms(coefficients)
+        self._latency = latency_substeps
+
     # ---------------------------------------------------------------- reset
     def _reset(self, tensordict: TensorDictBase | None, **kwargs) -> TensorDictBase:
         # TorchRL hands a partial reset only the "_reset" mask and merges the

@@ -22,8 +22,8 @@ def test_a_replayed_fast_motor_runs_the_quasi_static_motor_model_its_episode_ran
     failures = Failures(
         rows=rows,
         initial=torch.zeros(2, 5),  # hanging at rest
-        coefficients=Coefficients(*(value[rows] for value in base._coefficients)),
-        latency=base._latency[rows],
+        coefficients=Coefficients(*(value[rows] for value in base.coefficients)),
+        latency=base.latency_per_episode[rows],
         offsets=torch.zeros(2, 1),
     )
     assert base.simulator.terms(failures.coefficients).quasi_static is True

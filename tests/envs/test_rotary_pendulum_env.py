@@ -356,3 +356,17 @@ def test_each_reset_tells_the_simulator_which_terms_the_episodes_need():
     realistic.reset()
     k = realistic.coefficients
     assert torch.equal(realistic.step_terms.quasi_static, k.inductance < realistic.simulator.substep * k.resistance)
+
+
+def test_replayed_plants_fly_their_own_motor_model_and_latency():
+    # a replay (benchmarks/feasibility.py) of recorded 2.5 mH episodes on an env built for Table I's slow motor
+    recorded = make_base_env(compose_config(["env=sim2real", "plant.motor.inductance=0.0025"]), batch_size=(4,))
+    recorded.reset()
+    replay = make_base_env(compose_config(["env=sim2real"]), batch_size=(4,))
+    replay.reset()
+    latency = torch.tensor([0, 1, 2, 3])
+    replay.replay_plants(recorded.coefficients, latency)
+    assert replay.coefficients is recorded.coefficients
+    assert replay.step_terms == recorded.step_terms
+    assert replay.step_terms.quasi_static is True  # every row quasi-static, where the nominal runs explicit
+    assert torch.equal(replay.latency_per_episode, latency)
