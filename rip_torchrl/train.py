@@ -148,9 +148,10 @@ def make_replay_buffer(settings: Settings) -> TensorDictReplayBuffer:
 
 def evaluate(env: TransformedEnv, actor, seed: int) -> tuple[float, float]:
     """(mean return, success rate) of the deterministic actor, one episode per env row, from seeded resets;
-    success is rip-eval's rule (`evaluation.metrics.episode_metrics`: held from the swing-up to the end)."""
+    success is rip-eval's rule (`evaluation.metrics.episode_metrics`: held from the swing-up to the end, the
+    arm inside its +-pi/3 on every plant, not the plant's wider hardware travel)."""
     trajectories = run_episodes(env, ActorPolicy(actor, "the averaged actor"), seed)
-    success = trajectories.metrics(env.base_env.plant.arm.limit)["success"]
+    success = trajectories.metrics()["success"]
     return trajectories.returns.mean().item(), success.float().mean().item()
 
 
@@ -174,7 +175,7 @@ def evaluate_stacked(env: TransformedEnv, stacked: StackedTD3, seeds: list[int])
     episodes, agent k's block drawing the resets `evaluate(..., seed=seeds[k])` would. Per agent (mean return,
     success rate), the same figures as its own evaluation (tests/rl/test_stacked.py)."""
     trajectories = run_episodes(env, StackedAveragedActors(stacked), seeds)
-    success = trajectories.metrics(env.base_env.plant.arm.limit)["success"].float().reshape(stacked.agents, -1)
+    success = trajectories.metrics()["success"].float().reshape(stacked.agents, -1)
     returns = trajectories.returns.reshape(stacked.agents, -1)
     return list(zip(returns.mean(-1).tolist(), success.mean(-1).tolist(), strict=True))
 

@@ -13,6 +13,7 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
 
 from rip_torchrl.config import build_dataclass, compose_config
 from rip_torchrl.envs.factory import make_env
@@ -475,6 +476,18 @@ def test_the_training_evaluation_scores_an_actor_as_rip_eval_does(tmp_path):
     print(f"training evaluation: success {success:.2f}, return {eval_return:.1f}; rip-eval: {rate:.2f}")
     assert success == pytest.approx(rate)
     assert 0.5 < success < 1.0, "the reference fails a few realistic resets: both rules are exercised"
+
+
+def test_the_training_evaluation_holds_every_plant_to_rip_evals_arm_travel():
+    """rip-eval's success keeps the arm inside +-pi/3 (`arm_travel`, Table III) on every plant; qube_servo2's
+    hardware allows 1.96 rad. A pendulum left still upright over an arm parked at 1.2 rad: a success inside the
+    QUBE's travel, a failure by rip-eval's rule, so a failure for the training's evaluation too."""
+    parked = ["plant=qube_servo2", "env=default", "env.reset.arm_angle=[1.2,1.2]", "env.reset.pendulum_angle=[0,0]"]
+    env = make_env(compose_config(parked), batch_size=(2,))
+    still = TensorDictModule(lambda observation: torch.zeros(*observation.shape[:-1], 1), ["observation"], ["action"])
+    _, success = evaluate(env, still, seed=0)
+    assert compose_config(parked).plant.arm.limit > 1.2
+    assert success == 0.0
 
 
 def test_edge_weighted_randomization_changes_the_training_envs_alone():
