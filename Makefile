@@ -27,25 +27,31 @@ train: $(STAMP)
 # and the selection run again with it as a fourth candidate; the winner exported to export/reference/ (ONNX, int8, C, manifest with parity and closed-loop checks), then
 # evaluated by rip-eval under each condition of the goals (the README's table) and flown through the int8
 # firmware in QEMU on the realistic model. env.compile_dynamics only makes the env step faster.
-REFERENCE_RUN := export/reference/training_run
+# `make reference REFERENCE_PLANT=qube_servo2`: the same flow for that plant into export/reference_qube_servo2/,
+# without the distillation (its search and students were built and measured on seed_rip only).
+REFERENCE_PLANT := seed_rip
+REFERENCE_DIR := export/reference$(if $(filter-out seed_rip,$(REFERENCE_PLANT)),_$(REFERENCE_PLANT))
+REFERENCE_RUN := $(REFERENCE_DIR)/training_run
 REFERENCE_SEED := 0
 REFERENCE_SEEDS := 4
+SELECTED = $$($(BIN)/python benchmarks/select_reference.py $(REFERENCE_RUN) --selected)
 reference: $(STAMP) toolchain
-	$(BIN)/rip-train seed=$(REFERENCE_SEED) env.compile_dynamics=true train.vectorized_seeds=$(REFERENCE_SEEDS) \
-		hydra.run.dir=$(REFERENCE_RUN)
+	$(BIN)/rip-train plant=$(REFERENCE_PLANT) seed=$(REFERENCE_SEED) env.compile_dynamics=true \
+		train.vectorized_seeds=$(REFERENCE_SEEDS) hydra.run.dir=$(REFERENCE_RUN)
 	$(BIN)/python benchmarks/select_reference.py $(REFERENCE_RUN)
-	$(BIN)/python benchmarks/distil_rescues.py --path $$($(BIN)/python benchmarks/select_reference.py \
-		$(REFERENCE_RUN) --selected)
+ifeq ($(REFERENCE_PLANT),seed_rip)
+	$(BIN)/python benchmarks/distil_rescues.py --path $(SELECTED)
 	$(BIN)/python benchmarks/select_reference.py $(REFERENCE_RUN)
-	$(BIN)/rip-export checkpoint=$$($(BIN)/python benchmarks/select_reference.py $(REFERENCE_RUN) --selected) \
-		out=export/reference
-	$(BIN)/rip-eval policy=onnx path=export/reference/actor.onnx hydra.run.dir=export/reference/eval/onnx
-	$(BIN)/rip-eval policy=c path=export/reference/rip_policy_q8.c plots.animation=false \
-		hydra.run.dir=export/reference/eval/c_q8
-	$(BIN)/python benchmarks/conditions.py --policy onnx --path export/reference/actor.onnx \
-		--update export/reference/README.md
-	$(BIN)/rip-hil --env sim2real --episodes 20 --precision q8 --policy-dir export/reference \
-		--out export/reference/eval/hil_q8_sim2real
+endif
+	$(BIN)/rip-export checkpoint=$(SELECTED) out=$(REFERENCE_DIR)
+	$(BIN)/rip-eval plant=$(REFERENCE_PLANT) policy=onnx path=$(REFERENCE_DIR)/actor.onnx \
+		hydra.run.dir=$(REFERENCE_DIR)/eval/onnx
+	$(BIN)/rip-eval plant=$(REFERENCE_PLANT) policy=c path=$(REFERENCE_DIR)/rip_policy_q8.c plots.animation=false \
+		hydra.run.dir=$(REFERENCE_DIR)/eval/c_q8
+	$(BIN)/python benchmarks/conditions.py --policy onnx --path $(REFERENCE_DIR)/actor.onnx \
+		--plant $(REFERENCE_PLANT) --update $(REFERENCE_DIR)/README.md
+	$(BIN)/rip-hil --env sim2real --episodes 20 --precision q8 --policy-dir $(REFERENCE_DIR) \
+		--out $(REFERENCE_DIR)/eval/hil_q8_sim2real plant=$(REFERENCE_PLANT)
 
 lint: $(STAMP)
 	$(BIN)/ruff check rip_torchrl tests benchmarks examples

@@ -9,6 +9,7 @@ defaults:
   - replay_buffer: default
   - optim: default
   - logger: csv
+  - optional plant_training: ${plant}  # a plant's own training settings (conf/plant_training/)
   - override hydra/launcher: two_cores   # joblib, 2 jobs: `rip-train -m seed=0,1,2` runs seeds in parallel
   - _self_
 

@@ -31,6 +31,7 @@ replay_buffer:
   capacity: 1000000
   batch_size: 128
   n_steps: 1
+  mirror_fraction: 0.0              # plain sampling, whatever the plant's own settings
 collector:
   updates_per_frame: 1.0
   init_random_frames: 0

@@ -29,6 +29,16 @@ def test_the_paper_preset_is_table_ii_on_the_seed_reward_scale():
     assert env.sensors.ideal and not env.randomization.enabled and not env.has_latency and env.action_delay == 0
 
 
+def test_qube_servo2_trains_on_mirrored_mini_batches_and_seed_rip_on_plain_ones():
+    # conf/plant_training/<plant>.yaml: a plant's own training settings, still the command line's to override
+    assert Settings.from_config(compose_config(["plant=qube_servo2"])).replay_buffer.mirror_fraction == 0.5
+    assert Settings.from_config(compose_config(["plant=seed_rip"])).replay_buffer.mirror_fraction == 0.0
+    overridden = compose_config(["plant=qube_servo2", "replay_buffer.mirror_fraction=0.25"])
+    assert Settings.from_config(overridden).replay_buffer.mirror_fraction == 0.25
+    paper = compose_config(["plant=qube_servo2", "+experiment=paper"])
+    assert Settings.from_config(paper).replay_buffer.mirror_fraction == 0.0, "the paper preset samples plainly"
+
+
 def test_rip_train_trains_on_the_realistic_model():
     env = make_base_env(compose_config())
     assert env.sensors.counts_per_revolution == 2048 and env.randomization.enabled and env.has_latency

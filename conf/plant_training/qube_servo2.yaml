@@ -1,0 +1,7 @@
+# @package _global_
+# qube_servo2's own training settings: `rip-train plant=qube_servo2` composes this file after the groups'
+# defaults and before the command line (conf/config.yaml: `optional plant_training: ${plant}`), so any
+# option here is still the user's to override. A plant without a file here trains on the defaults.
+replay_buffer:
+  mirror_fraction: 0.5     # half of each mini-batch mirrored: this plant's seeds learn a centred balance
+                           # with it and park the arm without it (BENCHMARKS.md, qube_servo2 mirrored)
