@@ -9,18 +9,20 @@ from setuptools.command.build_py import build_py
 
 ROOT = Path(__file__).resolve().parent
 # The folders rip_torchrl/resources.py looks up in an installed package, with what of each is shipped.
+REFERENCE_FILES = (
+    "README.md",
+    "manifest.json",
+    "actor.onnx",
+    "actor_int8.json",
+    "actor_int8_qdq.onnx",
+    "rip_policy.h",
+    "rip_policy_*.c",
+)
 BUNDLED = {
     "conf": ("**/*.yaml",),
     "firmware": ("Makefile", "PROTOCOL.md", "core/*", "boards/**/*", "tests/*", "tools/*"),
-    "export/reference": (
-        "README.md",
-        "manifest.json",
-        "actor.onnx",
-        "actor_int8.json",
-        "actor_int8_qdq.onnx",
-        "rip_policy.h",
-        "rip_policy_*.c",
-    ),
+    "export/reference": REFERENCE_FILES,
+    "export/reference_qube_servo2": REFERENCE_FILES,
 }
 
 

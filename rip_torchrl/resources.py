@@ -1,5 +1,5 @@
 """Where the files rip_torchrl ships beside its code live: the Hydra configs (`conf/`), the firmware
-sources (`firmware/`) and the shipped reference policy (`export/reference/`).
+sources (`firmware/`) and the shipped reference policies (`export/reference/`, `export/reference_<plant>/`).
 
 In a source checkout (editable install or not installed) they are the repository's own folders, and
 firmware builds go to `firmware/build/` as `make -C firmware` puts them. An installed wheel holds a copy
@@ -20,7 +20,15 @@ RESOURCE_ROOT = _CHECKOUT_DIR if IS_CHECKOUT else BUNDLED_DIR
 CONFIG_DIR = RESOURCE_ROOT / "conf"
 PLANT_CONFIG_DIR = CONFIG_DIR / "plant"
 FIRMWARE_DIR = RESOURCE_ROOT / "firmware"
-REFERENCE_POLICY_DIR = RESOURCE_ROOT / "export" / "reference"
+
+
+def reference_policy_dir(plant: str) -> Path:
+    """The shipped reference policy of `plant`: `export/reference/` for seed_rip (INTERFACES.md), else
+    `export/reference_<plant>/` (what `make reference REFERENCE_PLANT=<plant>` writes)."""
+    return RESOURCE_ROOT / "export" / ("reference" if plant == "seed_rip" else f"reference_{plant}")
+
+
+REFERENCE_POLICY_DIR = reference_policy_dir("seed_rip")
 
 
 def _firmware_build_dir() -> Path:

@@ -57,7 +57,8 @@ def test_the_wheel_carries_the_sources_but_no_builds(installed) -> None:
     names = zipfile.ZipFile(wheel).namelist()
     bundled = [name for name in names if name.startswith("rip_torchrl/_bundled/")]
     for expected in ("conf/config.yaml", "conf/plant/seed_rip.yaml", "firmware/Makefile", "firmware/core/rip_app.c",
-                     "firmware/tools/size_budget.sh", "export/reference/rip_policy.h"):  # fmt: skip
+                     "firmware/tools/size_budget.sh", "export/reference/rip_policy.h",
+                     "export/reference_qube_servo2/rip_policy_q8.c"):  # fmt: skip
         assert f"rip_torchrl/_bundled/{expected}" in bundled
     assert not [name for name in bundled if "/build/" in name or name.endswith((".pt", ".npz"))]
 

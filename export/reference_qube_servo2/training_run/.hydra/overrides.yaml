@@ -1,0 +1,4 @@
+- plant=qube_servo2
+- seed=0
+- env.compile_dynamics=true
+- train.vectorized_seeds=4
