@@ -11,6 +11,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from rip_torchrl.errors import RipError
+from rip_torchrl.hil.constants import firmware_config
 from rip_torchrl.resources import (
     CONFIG_DIR,
     FIRMWARE_BUILD_DIR,
@@ -18,6 +19,7 @@ from rip_torchrl.resources import (
     IS_CHECKOUT,
     PACKAGE_DIR,
     REFERENCE_POLICY_DIR,
+    reference_policy_dir,
 )
 
 TARGETS = ("qemu", "stm32f4")
@@ -45,6 +47,8 @@ def make_command(
     command.append(f"PYTHON={sys.executable}")
     if not IS_CHECKOUT:  # an installed package: its firmware/ is a copy apart from the code, built in a cache
         command += [f"BUILD={FIRMWARE_BUILD_DIR}", f"PACKAGE_DIR={PACKAGE_DIR}", f"CONFIG_DIR={CONFIG_DIR}"]
+    if policy_dir is None:
+        policy_dir = shipped_policy_dir_of(config)
     if policy_dir is not None:
         if any(character.isspace() for character in str(Path(policy_dir).resolve())):
             raise BuildError(f"policy_dir = {policy_dir}: make cannot build from a path with spaces; copy the "
@@ -89,6 +93,18 @@ def build_image(target: str, precision: str = "f32", policy_dir: Path | None = N
     """Build one firmware image and return its ELF."""
     run_make([target], precision, policy_dir, config)
     return image_path(target, precision)
+
+
+def shipped_policy_dir_of(config: Sequence[str]) -> Path | None:
+    """The shipped reference of the plant `config` builds for when that plant has one of its own
+    (`rip-hil plant=qube_servo2` flies export/reference_qube_servo2/), else None: the Makefile's default."""
+    if not any(override.startswith("plant=") for override in config):
+        return None
+    plant = firmware_config(config).plant.name
+    directory = reference_policy_dir(plant)
+    if plant == "seed_rip" or not (directory / "rip_policy.h").is_file():
+        return None
+    return directory
 
 
 def default_policy_dir() -> Path:

@@ -155,7 +155,8 @@ def make_parser() -> argparse.ArgumentParser:
         "--policy-dir",
         type=Path,
         default=None,
-        help="rip_policy.h and sources (default: export/reference, else a random actor)",
+        help="rip_policy.h and sources (default: the plant's shipped reference, export/reference for seed_rip, "
+        "else a random actor)",
     )
     parser.add_argument("--board", choices=tuple(MACHINES), default="qemu",
                         help="the firmware board to build and boot: qemu (mps2-an386) or stm32f4, the NUCLEO board's "

@@ -123,7 +123,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--target", choices=("stm32f4", "qemu"), default="stm32f4")
     parser.add_argument("--tool", choices=("openocd", "pyocd"), default="openocd")
     parser.add_argument("--precision", choices=PRECISIONS, default="f32")
-    parser.add_argument("--policy-dir", type=Path, default=None, help="default: export/reference, else a random actor")
+    parser.add_argument("--policy-dir", type=Path, default=None,
+                        help="default: the plant's shipped reference (export/reference for seed_rip), "
+                        "else a random actor")  # fmt: skip
     parser.add_argument("--port", type=int, default=None, help="QEMU's TCP serial port (default: a free one)")
     parser.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
     parser.add_argument(

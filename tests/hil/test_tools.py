@@ -23,6 +23,7 @@ from rip_torchrl.hil import cli, flash, monitor
 from rip_torchrl.hil.build import image_path
 from rip_torchrl.hil.constants import FirmwareConstants
 from rip_torchrl.hil.qemu import free_tcp_port
+from rip_torchrl.resources import reference_policy_dir
 
 BIN = f"{sys.prefix}/bin"
 
@@ -45,6 +46,15 @@ def test_flash_dry_run_prints_the_exact_commands(capsys):
     with pytest.raises(SystemExit):
         flash.main(["--dry-run", "--pendulum-encoder-sign", "2"])
     assert "argument --pendulum-encoder-sign: invalid choice: 2" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(not (reference_policy_dir("qube_servo2") / "rip_policy.h").is_file(), reason="not shipped")
+def test_a_build_for_a_plant_with_its_own_reference_flies_that_reference(capsys):
+    flash.main(["--dry-run", "plant=qube_servo2"])
+    build = capsys.readouterr().out.strip().splitlines()[0]
+    assert f" POLICY_DIR={reference_policy_dir('qube_servo2').resolve()} " in build
+    flash.main(["--dry-run", "plant=seed_rip"])  # export/reference/: the Makefile's own default
+    assert "POLICY_DIR" not in capsys.readouterr().out.strip().splitlines()[0]
 
 
 @pytest.mark.parametrize("tool", ["openocd", "pyocd"])
