@@ -107,9 +107,13 @@ def shipped_policy_dir_of(config: Sequence[str]) -> Path | None:
     return directory
 
 
-def default_policy_dir() -> Path:
-    """Where a build without POLICY_DIR takes the policy from: the shipped reference when it is there,
-    else the random-actor export in the build directory (what firmware/Makefile does)."""
+def default_policy_dir(config: Sequence[str] = ()) -> Path:
+    """Where a build for `config` without POLICY_DIR takes the policy from: the plant's own shipped reference
+    (`shipped_policy_dir_of`), else export/reference when it is there, else the random-actor export in the
+    build directory (what firmware/Makefile does)."""
+    own = shipped_policy_dir_of(config)
+    if own is not None:
+        return own
     if (REFERENCE_POLICY_DIR / "rip_policy.h").is_file():
         return REFERENCE_POLICY_DIR
     return FIRMWARE_BUILD_DIR / "random_policy"

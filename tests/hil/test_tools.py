@@ -20,7 +20,7 @@ from rip_torchrl.evaluation.cli import compose_eval_config, evaluate
 from rip_torchrl.evaluation.metrics import aggregate, episode_metrics
 from rip_torchrl.evaluation.recording import Recording
 from rip_torchrl.hil import cli, flash, monitor
-from rip_torchrl.hil.build import image_path
+from rip_torchrl.hil.build import default_policy_dir, image_path
 from rip_torchrl.hil.constants import FirmwareConstants
 from rip_torchrl.hil.qemu import free_tcp_port
 from rip_torchrl.resources import reference_policy_dir
@@ -53,6 +53,7 @@ def test_a_build_for_a_plant_with_its_own_reference_flies_that_reference(capsys)
     flash.main(["--dry-run", "plant=qube_servo2"])
     build = capsys.readouterr().out.strip().splitlines()[0]
     assert f" POLICY_DIR={reference_policy_dir('qube_servo2').resolve()} " in build
+    assert default_policy_dir(["plant=qube_servo2"]) == reference_policy_dir("qube_servo2")
     flash.main(["--dry-run", "plant=seed_rip"])  # export/reference/: the Makefile's own default
     assert "POLICY_DIR" not in capsys.readouterr().out.strip().splitlines()[0]
 
