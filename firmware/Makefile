@@ -100,10 +100,13 @@ $(BUILD)/random_policy/rip_policy.h $(BUILD)/random_policy/rip_policy_f32.c $(BU
 		$(wildcard $(PACKAGE_DIR)/export/*.py) $(PACKAGE_DIR)/hil/policy_sources.py
 	$(PYTHON) -m rip_torchrl.hil.policy_sources --out $(BUILD)/random_policy
 
-# The policy files must be the ones the export's manifest.json lists (never a mixed or edited set).
-POLICY_CHECK = $(PYTHON) -m rip_torchrl.interface.manifest $(POLICY_DIR) rip_policy.h $(notdir $(POLICY_SOURCE))
+# The policy files must be the ones the export's manifest.json lists (never a mixed or edited set), exported
+# for the period and the volts per unit action of the constants the firmware flies it with.
+POLICY_CHECK = $(PYTHON) -m rip_torchrl.interface.manifest $(POLICY_DIR) rip_policy.h $(notdir $(POLICY_SOURCE)) \
+	--constants $(CONSTANTS)
 
-%/rip_policy.o: $(POLICY_SOURCE) $(POLICY_DIR)/rip_policy.h $(wildcard $(POLICY_DIR)/manifest.json) %/build.key
+%/rip_policy.o: $(POLICY_SOURCE) $(POLICY_DIR)/rip_policy.h $(wildcard $(POLICY_DIR)/manifest.json) $(CONSTANTS) \
+		%/build.key
 	@mkdir -p $(@D)
 	@$(POLICY_CHECK)
 	$(ARM_CC) $(ARM_FLAGS) $(POLICY_OPTIMIZATION) -I$(POLICY_DIR) -c -o $@ $<

@@ -17,6 +17,7 @@ from rip_torchrl.config import ConfigError
 from rip_torchrl.envs.factory import make_base_env
 from rip_torchrl.hil.build import image_path, make_command
 from rip_torchrl.hil.constants import FirmwareConstants, firmware_config
+from rip_torchrl.interface.manifest import header_defines
 from rip_torchrl.plant.params import load_plant
 from rip_torchrl.resources import FIRMWARE_DIR, REFERENCE_POLICY_DIR
 
@@ -49,14 +50,10 @@ def test_budget_check_fails_above_the_budget(firmware_builds):
     assert result.returncode != 0 and "size budget exceeded" in result.stderr
 
 
-def _defines(header: str) -> dict[str, str]:
-    return dict(re.findall(r"#define (\w+) (\S+)", header))
-
-
 @pytest.mark.parametrize("plant_name", ["seed_rip", "qube_servo2"])
 def test_constants_header_comes_from_the_plant_file(plant_name):
     constants = FirmwareConstants.from_config(firmware_config([f"plant={plant_name}"]))
-    defines = _defines(constants.header())
+    defines = header_defines(constants.header())
     plant = load_plant(plant_name)
     assert float(defines["RIP_MAX_VOLTAGE_V"].rstrip("f")) == np.float32(plant.motor.max_voltage)
     assert float(defines["RIP_ARM_LIMIT_RAD"].rstrip("f")) == np.float32(plant.arm.limit)
@@ -88,10 +85,10 @@ def copy_of_the_reference_policy(directory):
     return directory
 
 
-def build_policy_object(policy_dir, build_dir):
+def build_policy_object(policy_dir, build_dir, config=()):
     """Only the policy's object file, in a build directory of its own (the shared one stays as it is)."""
     goal = str(build_dir / "qemu-f32" / "rip_policy.o")
-    command = [*make_command([goal], "f32", policy_dir), f"BUILD={build_dir}"]
+    command = [*make_command([goal], "f32", policy_dir, config), f"BUILD={build_dir}"]
     return subprocess.run(command, capture_output=True, text=True)
 
 
@@ -128,4 +125,17 @@ def test_a_policy_file_that_differs_from_its_manifest_fails_the_build_naming_it(
     assert result.returncode != 0
     assert f"policy check: {source}: sha256 " in result.stderr
     assert "differs from manifest.json's" in result.stderr and "export it again with rip-export" in result.stderr
+    assert not (tmp_path / "build" / "qemu-f32" / "rip_policy.o").exists()
+
+
+@pytest.mark.skipif(not (REFERENCE_POLICY_DIR / "manifest.json").is_file(), reason="export/reference not shipped")
+def test_a_policy_exported_for_another_motor_voltage_fails_the_build_naming_both(tmp_path):
+    # The firmware turns an action into volts with its constants' RIP_MAX_VOLTAGE_V: seed_rip's policy (24 V a
+    # unit action) built with the QUBE's constants (12 V) would drive the motor at half the voltages it learned
+    policy = copy_of_the_reference_policy(tmp_path / "policy")
+    result = build_policy_object(policy, tmp_path / "build", ["plant=qube_servo2"])
+    assert result.returncode != 0
+    assert (f"policy check: {policy / 'manifest.json'}: exported for plant seed_rip (period 0.005 s, 24 V per unit "
+            "action), the firmware's constants are for plant qube_servo2 (period 0.005 s, 12 V): export the policy "
+            "for this plant, or build with its POLICY_DIR") in result.stderr  # fmt: skip
     assert not (tmp_path / "build" / "qemu-f32" / "rip_policy.o").exists()
