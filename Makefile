@@ -28,7 +28,8 @@ train: $(STAMP)
 # evaluated by rip-eval under each condition of the goals (the README's table) and flown through the int8
 # firmware in QEMU on the realistic model. env.compile_dynamics only makes the env step faster.
 # `make reference REFERENCE_PLANT=qube_servo2`: the same flow for that plant into export/reference_qube_servo2/,
-# without the distillation (its search and students were built and measured on seed_rip only).
+# without the distillation (it flies the run's plant, but its search and students were tuned and measured on
+# seed_rip only).
 REFERENCE_PLANT := seed_rip
 REFERENCE_DIR := export/reference$(if $(filter-out seed_rip,$(REFERENCE_PLANT)),_$(REFERENCE_PLANT))
 REFERENCE_RUN := $(REFERENCE_DIR)/training_run

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import torch
 from feasibility import ResidualPolicy, failures_of, replica_env, search_residuals
+from omegaconf import DictConfig
 from tensordict import TensorDict
 
 from rip_torchrl.config import compose_config
@@ -41,13 +42,21 @@ from rip_torchrl.evaluation.policies import checkpoint_file, load_checkpoint_act
 from rip_torchrl.evaluation.rollout import Trajectories, run_episodes
 from rip_torchrl.evaluation.selection import AVERAGE_FILE, AVERAGED_FILES, DISTILLED_FILE, SELECTED_FILE
 from rip_torchrl.rl import checkpoint
+from rip_torchrl.rl.run_directory import adopt_the_trained_plant
 from rip_torchrl.task.success import balanced_from
 
 
-def distillation_data(env_name: str, actor_policy, seed: int, args) -> tuple[torch.Tensor, ...]:
-    """(rescued observations [R, 7], their target actions [R], anchor observations [A, 7]) from one env's
-    resets drawn with `seed`."""
+def env_config(env_name: str, source: Path) -> DictConfig:
+    """conf/env/<env_name>.yaml on the plant actor file `source` trained on (as rip-eval flies it)."""
     cfg = compose_config([f"env={env_name}"])
+    adopt_the_trained_plant(cfg, source, ())
+    return cfg
+
+
+def distillation_data(env_name: str, source: Path, actor_policy, seed: int, args) -> tuple[torch.Tensor, ...]:
+    """(rescued observations [R, 7], their target actions [R], anchor observations [A, 7]) from one env's
+    resets drawn with `seed`, on the plant actor file `source` trained on."""
+    cfg = env_config(env_name, source)
     env = make_env(cfg, batch_size=(args.episodes,), seed=seed)
     own = run_episodes(env, actor_policy, seed)
     success = own.metrics()["success"]
@@ -87,8 +96,8 @@ def distil(source: Path, envs: list[str], seed: int, args) -> dict[str, torch.Te
     # Every student starts from the same generator state (the search's and the batches' draws), so each is
     # what a process of its own seed alone would write, whatever the other seeds.
     torch.manual_seed(0)
-    teacher = load_checkpoint_actor(source, make_env(compose_config([f"env={envs[0]}"]), batch_size=(1,), seed=0))
-    pieces = [distillation_data(name, teacher, seed, args) for name in envs]
+    teacher = load_checkpoint_actor(source, make_env(env_config(envs[0], source), batch_size=(1,), seed=0))
+    pieces = [distillation_data(name, source, teacher, seed, args) for name in envs]
     rescued_obs = torch.cat([piece[0] for piece in pieces])
     rescued_act = torch.cat([piece[1] for piece in pieces]).unsqueeze(-1)
     anchor_obs = torch.cat([piece[2] for piece in pieces])
