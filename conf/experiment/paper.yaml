@@ -27,6 +27,8 @@ algo:
 optim:
   actor_lr: 1.0e-4
   critic_lr: 1.0e-3
+reward:
+  baseline_arm_angle: 1.0471976     # the seed's theta_max, pi/3, whatever the plant's own settings
 replay_buffer:
   capacity: 1000000
   batch_size: 128

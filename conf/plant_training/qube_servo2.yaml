@@ -5,3 +5,7 @@
 replay_buffer:
   mirror_fraction: 0.5     # half of each mini-batch mirrored: this plant's seeds learn a centred balance
                            # with it and park the arm without it (BENCHMARKS.md, qube_servo2 mirrored)
+reward:
+  baseline_arm_angle: 0.95 # theta_max (rad), 0.1 rad inside the +-pi/3 a success keeps: this arm may travel
+                           # 1.96 rad, and at pi/3 its seeds kept losing episodes to the arm passing pi/3
+                           # after a swing-up (BENCHMARKS.md, qube_servo2 baseline margin)

@@ -9,6 +9,7 @@ from hydra import compose, initialize_config_dir
 
 from rip_torchrl.config import CONFIG_DIR, compose_config
 from rip_torchrl.envs.factory import make_base_env
+from rip_torchrl.evaluation.metrics import ARM_TRAVEL
 from rip_torchrl.plant.params import load_plant
 from rip_torchrl.rl.settings import Settings
 
@@ -37,6 +38,16 @@ def test_qube_servo2_trains_on_mirrored_mini_batches_and_seed_rip_on_plain_ones(
     assert Settings.from_config(overridden).replay_buffer.mirror_fraction == 0.25
     paper = compose_config(["plant=qube_servo2", "+experiment=paper"])
     assert Settings.from_config(paper).replay_buffer.mirror_fraction == 0.0, "the paper preset samples plainly"
+
+
+def test_qube_servo2_earns_its_baseline_only_with_the_arm_a_margin_inside_rip_evals_travel():
+    # its hardware travel (1.96 rad) is wider than the +-pi/3 a success keeps: without the margin its failures
+    # were the arm passing pi/3 after a swing-up, and 2 of 3 seeds missed 99 % (BENCHMARKS.md)
+    qube = compose_config(["plant=qube_servo2"]).reward.baseline_arm_angle
+    assert qube == 0.95 < ARM_TRAVEL
+    assert compose_config(["plant=seed_rip"]).reward.baseline_arm_angle == pytest.approx(ARM_TRAVEL)
+    paper = compose_config(["plant=qube_servo2", "+experiment=paper"]).reward
+    assert paper.baseline_arm_angle == compose_config(["reward=seed_scale"]).reward.baseline_arm_angle, "the seed's"
 
 
 def test_rip_train_trains_on_the_realistic_model():
