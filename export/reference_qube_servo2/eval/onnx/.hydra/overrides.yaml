@@ -1,3 +1,0 @@
-- plant=qube_servo2
-- policy=onnx
-- path=export/reference_qube_servo2/actor.onnx
