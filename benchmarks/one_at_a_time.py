@@ -1,5 +1,5 @@
 """A policy under each perturbation of the independent simulator's list (issue 16), one at a time, then all at
-once, with Table I's motor and with a 5 mH one: one Markdown table of success rates.
+once, with the plant's own motor (seed_rip: Table I's) and with a 5 mH one: one Markdown table of success rates.
 
     python benchmarks/one_at_a_time.py --path export/reference/actor.onnx
     python benchmarks/one_at_a_time.py --path export/reference/actor.onnx --update export/reference/README.md
@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from conditions import condition_summary, table_cli
 
+from rip_torchrl.plant.params import load_plant
+
 PERTURBATIONS: dict[str, list[str]] = {
     "none (ideal sensors, nominal plant)": [],
     "one step of action delay": ["env.action_delay=1"],
@@ -25,15 +27,23 @@ PERTURBATIONS: dict[str, list[str]] = {
         "env.action_delay=1",
     ],
 }
-MOTORS: dict[str, list[str]] = {"Table I's motor (L = 0.25 H)": [], "a 5 mH motor": ["plant.motor.inductance=0.005"]}
+
+
+def motors(plant: str | None) -> dict[str, list[str]]:
+    """The table's columns: the plant's own motor (seed_rip's is Table I's), then a 5 mH one."""
+    own = "Table I's motor (L = 0.25 H)"
+    if plant not in (None, "seed_rip"):
+        own = f"{plant}'s motor (L = {1000 * load_plant(plant).motor.inductance:g} mH)"
+    return {own: [], "a 5 mH motor": ["plant.motor.inductance=0.005"]}
 
 
 def table(policy: str, path: str, episodes: int, plant: str | None = None) -> list[str]:
-    rows = ["| perturbation | " + " | ".join(MOTORS) + " |", "|---|" + "---|" * len(MOTORS)]
+    columns = motors(plant)
+    rows = ["| perturbation | " + " | ".join(columns) + " |", "|---|" + "---|" * len(columns)]
     for name, overrides in PERTURBATIONS.items():
         rates = [
             condition_summary(policy, path, episodes, ["env=default", *overrides, *motor], plant)["success"]["rate"]
-            for motor in MOTORS.values()
+            for motor in columns.values()
         ]
         rows.append(f"| {name} | " + " | ".join(f"{100 * rate:.0f} %" for rate in rates) + " |")
         print(rows[-1], flush=True)

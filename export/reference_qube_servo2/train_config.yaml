@@ -27,7 +27,7 @@ reward:
   action: 0.01
   action_change: 0.01
   baseline: 1.0
-  baseline_arm_angle: 1.0471976
+  baseline_arm_angle: 0.95
   baseline_arm_velocity: 30.0
   termination: -150.0
   upright_arm_angle: 0.4
@@ -146,7 +146,7 @@ optim:
 logger:
   backend: csv
   log_every_frames: 5000
-seed: 2
+seed: 3
 resume: null
 init_from: null
 init_from_replay_buffer: false

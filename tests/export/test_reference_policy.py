@@ -19,8 +19,8 @@ from rip_torchrl.plant.params import load_plant
 from rip_torchrl.resources import reference_policy_dir
 
 # Per plant, the lower of the realistic-model success rates measured on these 20 resets (onnx, q8) when its
-# reference was shipped: qube_servo2's q8 misses one (onnx 1.0); the goal is 0.99 for both.
-REALISTIC_SUCCESS_FLOOR = {"seed_rip": 0.90, "qube_servo2": 0.95}
+# reference was shipped: qube_servo2 holds all 20 with both; the goal is 0.99 for both.
+REALISTIC_SUCCESS_FLOOR = {"seed_rip": 0.90, "qube_servo2": 1.0}
 SHIPPED = ("actor.onnx", "rip_policy.h", "rip_policy_f32.c", "rip_policy_q8.c", "manifest.json")
 
 

@@ -1,0 +1,4 @@
+- plant=qube_servo2
+- policy=c
+- path=export/reference_qube_servo2/rip_policy_q8.c
+- plots.animation=false

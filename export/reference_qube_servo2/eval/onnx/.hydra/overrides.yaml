@@ -1,0 +1,3 @@
+- plant=qube_servo2
+- policy=onnx
+- path=export/reference_qube_servo2/actor.onnx
