@@ -39,11 +39,16 @@ def main() -> None:
     env = make_env(
         compose_config([f"env={args.env}", f"plant={args.plant}"]), batch_size=(args.episodes,), seed=args.seed
     )
-    success = run_episodes(env, load_policy(args.policy, args.path, env), args.seed).metrics()["success"]
+    policy = load_policy(args.policy, args.path, env)
+    # The plants run_episodes' first reset draws (it seeds the env the same way): read before the rollout,
+    # whose episodes that end early (the arm leaving its travel) are reset and drawn again.
+    env.set_seed(args.seed)
+    env.reset()
+    k = env.base_env.coefficients
+    values = {name: getattr(k, name).flatten().double().clone() for name in k._fields}
+    values["latency (s)"] = env.base_env.latency_per_episode.flatten().double().clone()
+    success = run_episodes(env, policy, args.seed).metrics()["success"]
     print(f"{args.policy} {args.path or ''} on {args.plant}, env={args.env}: {int(success.sum())} of {args.episodes}")
-    k = env.base_env.coefficients  # the episodes' plants, as drawn at the reset run_episodes made
-    values = {name: getattr(k, name).flatten().double() for name in k._fields}
-    values["latency (s)"] = env.base_env.latency_per_episode.flatten().double()
     separation = {}
     for name, value in values.items():
         if value.numel() != args.episodes or value.std() == 0:
