@@ -2,6 +2,7 @@
 pendulum came to upright), and the success rate by the episode's offset of each physical parameter.
 
     python benchmarks/failures.py --policy onnx --path export/reference/actor.onnx [--env sim2real] [--bins 4]
+    python benchmarks/failures.py --policy baseline
 
 A parameter whose bins differ widely is one the policy does not cope with across its range.
 """
@@ -24,8 +25,9 @@ UPRIGHT_COS = 0.98  # cos(phi) of "reached the top" (11 degrees)
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--policy", default="onnx", help="rip-eval's policy kind: checkpoint | onnx | int8 | c")
-    parser.add_argument("--path", required=True)
+    parser.add_argument("--policy", default="onnx",
+                        help="rip-eval's policy kind: checkpoint | onnx | int8 | c | baseline")  # fmt: skip
+    parser.add_argument("--path", default=None, help="the policy's file (none for baseline)")
     parser.add_argument("--env", default="sim2real")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--bins", type=int, default=4)

@@ -13,6 +13,7 @@ from rip_torchrl.export.c_codegen import FLOAT_SOURCE_NAME, HEADER_NAME, INT8_SO
 from rip_torchrl.export.cli import run_export
 from rip_torchrl.export.runtime import CActor, CPolicyError, Int8Actor
 from rip_torchrl.export.toolchain import ToolchainError, cortex_m4_footprint
+from rip_torchrl.interface.manifest import header_defines
 from tests.export.conftest import SHORT_EPISODES, export_config
 
 C_FILES = (HEADER_NAME, FLOAT_SOURCE_NAME, INT8_SOURCE_NAME)
@@ -22,7 +23,7 @@ def test_header_declares_exactly_the_interface_api(exported):
     header = (exported / HEADER_NAME).read_text()
     assert "#define RIP_POLICY_OBS_DIM 7\n" in header
     assert "float rip_policy_act(const float obs[RIP_POLICY_OBS_DIM]);" in header
-    macros = dict(re.findall(r"#define (RIP_POLICY_\w+) (\S+)", header))
+    macros = header_defines(header)
     assert macros["RIP_POLICY_ACTION_DIM"] == "1"
     assert (macros["RIP_POLICY_HIDDEN_1"], macros["RIP_POLICY_HIDDEN_2"]) == ("64", "64")
     assert float(macros["RIP_POLICY_VOLTAGE_SCALE"].rstrip("f")) == 24.0  # seed_rip motor.max_voltage

@@ -6,7 +6,6 @@ are shipped its tests skip.
 """
 
 import json
-import re
 
 import pytest
 
@@ -15,6 +14,7 @@ from rip_torchrl.envs.factory import make_env
 from rip_torchrl.evaluation.policies import ArrayPolicy
 from rip_torchrl.export.rollouts import closed_loop_summary
 from rip_torchrl.export.runtime import CActor, OnnxActor
+from rip_torchrl.interface.manifest import header_defines
 from rip_torchrl.plant.params import load_plant
 from rip_torchrl.resources import reference_policy_dir
 
@@ -52,7 +52,7 @@ def test_reference_holds_every_file_and_its_export_checks_passed(plant):
 def test_reference_constants_match_the_plant_file(plant):
     reference = reference_policy_dir(plant)
     header = (reference / "rip_policy.h").read_text()
-    scale = float(re.search(r"#define RIP_POLICY_VOLTAGE_SCALE (\S+)f", header).group(1))
+    scale = float(header_defines(header)["RIP_POLICY_VOLTAGE_SCALE"].rstrip("f"))
     assert scale == load_plant(plant).motor.max_voltage, f"regenerate {reference} (make reference)"
     assert float(OnnxActor(reference / "actor.onnx").metadata["voltage_scale"]) == scale
 
