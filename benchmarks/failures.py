@@ -3,6 +3,7 @@ pendulum came to upright), and the success rate by the episode's offset of each 
 
     python benchmarks/failures.py --policy onnx --path export/reference/actor.onnx [--env sim2real] [--bins 4]
     python benchmarks/failures.py --policy baseline
+    python benchmarks/failures.py --path export/reference/actor.onnx --env default env.randomization.relative_range=0.2
 
 A parameter whose bins differ widely is one the policy does not cope with across its range.
 """
@@ -31,9 +32,10 @@ def main() -> None:
     parser.add_argument("--env", default="sim2real")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--bins", type=int, default=4)
+    parser.add_argument("overrides", nargs="*", help="Hydra overrides after the env preset, as rip-eval takes them")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    cfg = compose_config([f"env={args.env}"])
+    cfg = compose_config([f"env={args.env}", *args.overrides])
     env = make_env(cfg, batch_size=(args.episodes,), seed=0)
     trajectories = run_episodes(env, load_policy(args.policy, args.path, env), 0)
     success = trajectories.metrics()["success"]

@@ -62,6 +62,7 @@ from rip_torchrl.rl.stacked import StackedTD3
 from rip_torchrl.rl.symmetry import mirror_fraction
 from rip_torchrl.rl.tracking import LOG_DIR_NAME, RunLogger, make_logger
 from rip_torchrl.task.reset import UprightCurriculum
+from rip_torchrl.task.reward import RewardWeights
 
 # What the losses read; everything else the env emits stays out of the buffer.
 TRANSITION_KEYS = (
@@ -226,8 +227,15 @@ def check_config(cfg: DictConfig) -> None:
     unknown = sorted(set(cfg.keys()) - set(ROOT_KEYS))
     if unknown:
         raise ConfigError(f"unknown top-level key(s) {', '.join(unknown)} (known: {', '.join(ROOT_KEYS)})")
-    Settings.from_config(cfg)
+    settings = Settings.from_config(cfg)
     make_base_env(cfg)
+    reward = build_dataclass(RewardWeights, cfg.reward, "reward")
+    hanging = reward.hanging_value(settings.algo.gamma)
+    if reward.termination >= hanging:
+        raise ConfigError(f"reward.termination = {reward.termination}: leaving the arm's travel pays more than "
+                          f"hanging for ever at algo.gamma = {settings.algo.gamma} ({hanging:.1f}), so an agent "
+                          f"that cannot swing up learns to crash the arm; set reward.termination below "
+                          f"{hanging:.1f}")  # fmt: skip
     if cfg.get("init_from") and not cfg.get("resume"):
         fine_tune.initial_agent_file(cfg.init_from)  # read once, in _train
     if cfg.train.vectorized_seeds > 1:

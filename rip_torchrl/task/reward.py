@@ -79,6 +79,13 @@ class RewardWeights:
             if getattr(self, name) <= 0:
                 raise ValueError(f"reward.{name} = {getattr(self, name)}: a width must be > 0 (rad)")
 
+    def hanging_value(self, gamma: float) -> float:
+        """What a pendulum left hanging still under a centred arm earns for ever, discounted by `gamma`:
+        (baseline - a2 pi^2) / (1 - gamma). Leaving the arm's travel ends the episode with `termination`
+        and nothing after, so `termination` must stay below this, or crashing the arm is the better way out
+        of the hanging cost for an agent that cannot swing up (at gamma 0.995 reward=default's -150 is not)."""
+        return (self.baseline - self.pendulum_angle * math.pi**2) / (1.0 - gamma)
+
 
 class SwingUpReward(nn.Module):
     """Eq. 20 as a batched module: inputs [..., 1] tensors, output [..., 1]."""

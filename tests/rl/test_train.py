@@ -133,6 +133,9 @@ def test_a_tracker_logs_beside_the_csv_files_that_rip_eval_and_rip_export_read(t
         ("train.vectorized_seeds=0", "train: vectorized_seeds = 0: expected an integer >= 1"),
         ("algo=ddpg train.vectorized_seeds=2", "algo.name = ddpg: train.vectorized_seeds = 2 stacks fresh TD3 "
          "agents (algo=td3, no init_from, no actor_hold_frames)"),
+        ("algo.gamma=0.995", "reward.termination = -150.0: leaving the arm's travel pays more than hanging for "
+         "ever at algo.gamma = 0.995 (-194.8), so an agent that cannot swing up learns to crash the arm; set "
+         "reward.termination below -194.8"),
     ],
 )  # fmt: skip
 def test_a_config_mistake_is_one_line_before_training_and_leaves_no_run_directory(tmp_path, override, message):

@@ -133,3 +133,18 @@ def test_the_precision_bonus_pays_its_weight_for_a_still_pendulum_over_a_centred
 def test_a_precision_width_of_zero_is_a_clear_error(name):
     with pytest.raises(ValueError, match=f"reward.{name} = 0.0: a width must be > 0"):
         RewardWeights(0, 0, 0, 0, 0, 0, **{name: 0.0})
+
+
+@pytest.mark.parametrize("gamma", [0.99, 0.995])
+def test_hanging_for_ever_is_worth_the_discounted_reward_of_a_still_hanging_pendulum(gamma):
+    """The value crashing the arm must stay below: a hanging, still pendulum over a centred arm, forever."""
+    step = _reward(0.0, math.pi, 0.0, 0.0, 0.0, 0.0)
+    assert WEIGHTS.hanging_value(gamma) == pytest.approx(step / (1.0 - gamma))
+
+
+def test_the_default_termination_pays_less_than_hanging_at_gamma_0_99_and_more_at_0_995():
+    """reward=default's -150: below hanging for ever at 0.99 (-97.4), above it at 0.995 (-194.8), where an
+    agent that cannot swing up learns to crash the arm instead (BENCHMARKS.md, the longer-horizon rows)."""
+    weights = RewardWeights(0.1, 0.2, 0.001, 0.001, 0.01, 0.01, termination=-150.0)
+    assert weights.termination < weights.hanging_value(0.99)
+    assert weights.termination > weights.hanging_value(0.995)
