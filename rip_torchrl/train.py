@@ -62,7 +62,6 @@ from rip_torchrl.rl.stacked import StackedTD3
 from rip_torchrl.rl.symmetry import mirror_fraction
 from rip_torchrl.rl.tracking import LOG_DIR_NAME, RunLogger, make_logger
 from rip_torchrl.task.reset import UprightCurriculum
-from rip_torchrl.task.reward import RewardWeights
 
 # What the losses read; everything else the env emits stays out of the buffer.
 TRANSITION_KEYS = (
@@ -228,8 +227,7 @@ def check_config(cfg: DictConfig) -> None:
     if unknown:
         raise ConfigError(f"unknown top-level key(s) {', '.join(unknown)} (known: {', '.join(ROOT_KEYS)})")
     settings = Settings.from_config(cfg)
-    make_base_env(cfg)
-    reward = build_dataclass(RewardWeights, cfg.reward, "reward")
+    reward = make_base_env(cfg).reward_function.weights
     hanging = reward.hanging_value(settings.algo.gamma)
     if reward.termination >= hanging:
         raise ConfigError(f"reward.termination = {reward.termination}: leaving the arm's travel pays more than "
