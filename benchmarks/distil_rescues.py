@@ -38,7 +38,7 @@ from tensordict import TensorDict
 from rip_torchrl.config import compose_config
 from rip_torchrl.envs.factory import make_env
 from rip_torchrl.errors import RipError
-from rip_torchrl.evaluation.policies import checkpoint_file, load_checkpoint_actor
+from rip_torchrl.evaluation.policies import ActorPolicy, checkpoint_file, load_checkpoint_actor
 from rip_torchrl.evaluation.rollout import Trajectories, run_episodes
 from rip_torchrl.evaluation.selection import AVERAGE_FILE, AVERAGED_FILES, DISTILLED_FILE, SELECTED_FILE
 from rip_torchrl.rl import checkpoint
@@ -92,20 +92,37 @@ def distillation_data(env_name: str, source: Path, actor_policy, seed: int, args
 
 def distil(source: Path, envs: list[str], seed: int, args) -> dict[str, torch.Tensor]:
     """The weights of a copy of actor file `source`'s actor fitted to the rescues of `envs`' resets drawn with
-    `seed` and anchored to itself elsewhere (this module's docstring, steps 1-4)."""
+    `seed` and anchored to itself elsewhere (this module's docstring, steps 1-4), over `args.rounds` rounds:
+    each later round flies the last round's student on fresh resets, searches its failures, adds what it finds
+    to everything gathered before and fits a new copy of the source to the whole (DAgger's aggregation: the
+    student meets its own failures, and forgets no earlier rescue)."""
     # Every student starts from the same generator state (the search's and the batches' draws), so each is
     # what a process of its own seed alone would write, whatever the other seeds.
     torch.manual_seed(0)
     teacher = load_checkpoint_actor(source, make_env(env_config(envs[0], source), batch_size=(1,), seed=0))
-    pieces = [distillation_data(name, source, teacher, seed, args) for name in envs]
-    rescued_obs = torch.cat([piece[0] for piece in pieces])
-    rescued_act = torch.cat([piece[1] for piece in pieces]).unsqueeze(-1)
-    anchor_obs = torch.cat([piece[2] for piece in pieces])
+    flown = teacher
+    rescued_obs, rescued_act, anchor_obs, anchor_act = [], [], [], []
+    for round_index in range(args.rounds):
+        # Round k's resets: seed + 100 k, away from rip-eval's seed 0, the selection's 1 and 2 and training's 10,000.
+        pieces = [distillation_data(name, source, flown, seed + 100 * round_index, args) for name in envs]
+        rescued_obs += [piece[0] for piece in pieces]
+        rescued_act += [piece[1] for piece in pieces]
+        anchor_obs += [piece[2] for piece in pieces]
+        with torch.no_grad():  # the anchor keeps the balance of the policy that flew it
+            anchor_act += [flown.actor(_as_td(piece[2]))["action"] for piece in pieces]
+        student = fit_student(teacher.actor, torch.cat(rescued_obs), torch.cat(rescued_act).unsqueeze(-1),
+                              torch.cat(anchor_obs), torch.cat(anchor_act), seed, args)  # fmt: skip
+        flown = ActorPolicy(student, name=f"student of round {round_index + 1}")
+    return {key: value.detach().clone() for key, value in student.state_dict().items()}
+
+
+def fit_student(source_actor: torch.nn.Module, rescued_obs: torch.Tensor, rescued_act: torch.Tensor,
+                anchor_obs: torch.Tensor, anchor_act: torch.Tensor, seed: int, args) -> torch.nn.Module:  # fmt: skip
+    """A copy of `source_actor` fitted by squared error to the rescued targets, half of each batch, and to the
+    anchor's targets, the other half (step 4)."""
     if not len(rescued_obs):
         raise SystemExit(f"distil_rescues: seed {seed}: the search rescued no failure; nothing to distil")
-    with torch.no_grad():
-        anchor_act = teacher.actor(_as_td(anchor_obs))["action"]
-    student = copy.deepcopy(teacher.actor)
+    student = copy.deepcopy(source_actor)
     optimizer = torch.optim.Adam(student.parameters(), lr=args.lr)
     print(f"seed {seed}: distilling {len(rescued_obs)} rescued swing-up steps against {len(anchor_obs)} anchor "
           "steps", flush=True)  # fmt: skip
@@ -120,7 +137,7 @@ def distil(source: Path, envs: list[str], seed: int, args) -> dict[str, torch.Te
         if (update + 1) % 500 == 0:
             print(f"update {update + 1}: rescue mse {rescue_loss.item():.4f}, anchor mse {anchor_loss.item():.4f}",
                   flush=True)  # fmt: skip
-    return {key: value.detach().clone() for key, value in student.state_dict().items()}
+    return student
 
 
 def main() -> None:
@@ -141,6 +158,8 @@ def main() -> None:
     parser.add_argument("--updates", type=int, default=3000)
     parser.add_argument("--batch", type=int, default=512, help="samples per half batch")
     parser.add_argument("--lr", type=float, default=1e-4)
+    parser.add_argument("--rounds", type=int, default=1,
+                        help="rounds of search and fit, each flying the last round's student")  # fmt: skip
     args = parser.parse_args()
     torch.set_num_threads(1)
     try:
@@ -163,8 +182,8 @@ def write_distilled(args: argparse.Namespace) -> None:
     students = [distil(source, envs, seed, args) for seed in args.seed]
     payload = checkpoint.load(source)
     payload["actor"] = {key: torch.stack([student[key] for student in students]).mean(0) for key in students[0]}
-    settings = ("episodes", "seed", "population", "iterations", "knot_steps", "std", "keep", "updates", "batch", "lr")
-    payload["distilled_from"] = {"source": str(source), "env": envs} | {name: getattr(args, name) for name in settings}
+    settings = {name: getattr(args, name) for name in vars(args) if name not in ("path", "out", "env")}
+    payload["distilled_from"] = {"source": str(source), "env": envs} | settings
     out.parent.mkdir(parents=True, exist_ok=True)
     checkpoint.atomic_save(payload, out)
     print(f"wrote {out}")

@@ -19,7 +19,7 @@ path: null                 # the policy's file or rip-train run dir (all kinds b
 episodes: 100              # seeded episodes, all in one batched env
 seed: 0                    # seeds the env's resets (and noise, randomization): same seed, same episodes
 threads: 1                 # torch intra-op threads
-arm_travel: 1.0471975512   # rad: Table III success keeps the arm inside +-pi/3
+arm_travel: null           # rad: success keeps the arm inside +-arm_travel; null: Table III's pi/3
 recording: null            # a firmware recording (.npz of rip-hil/rip-monitor --record): its metrics, no policy run
 plots:
   trajectories: true       # trajectories.png: pendulum angle, arm angle, voltage over time

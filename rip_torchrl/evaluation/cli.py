@@ -28,7 +28,7 @@ from rip_torchrl.envs.factory import make_env
 from rip_torchrl.errors import RipError, quiet_on_broken_pipe
 from rip_torchrl.evaluation import plots, robustness
 from rip_torchrl.evaluation.files import run_hydra_cli, write_json
-from rip_torchrl.evaluation.metrics import aggregate
+from rip_torchrl.evaluation.metrics import ARM_TRAVEL, aggregate
 from rip_torchrl.evaluation.policies import infer_policy_kind, load_policy
 from rip_torchrl.evaluation.recording import Recording
 from rip_torchrl.evaluation.report import format_table, metrics_payload
@@ -62,10 +62,14 @@ class EvalConfig:
     def __post_init__(self) -> None:
         if self.episodes < 1:
             raise ValueError(f"episodes = {self.episodes}: must be >= 1")
+        if not self.arm_travel > 0:
+            raise ValueError(f"arm_travel = {self.arm_travel}: must be > 0 rad")
 
     @classmethod
     def from_config(cls, cfg: DictConfig) -> EvalConfig:
         top = {key: cfg[key] for key in ("policy", "path", "episodes", "seed", "threads", "arm_travel", "recording")}
+        if top["arm_travel"] is None:
+            top["arm_travel"] = ARM_TRAVEL
         if top["policy"] is None and top["recording"] is None:
             top["policy"] = infer_policy_kind(top["path"])
         return build_dataclass(cls, {**top, "plots": build_dataclass(PlotConfig, cfg.plots, "plots")}, "eval")

@@ -11,11 +11,11 @@ from PIL import Image
 
 from rip_torchrl.config import ConfigError
 from rip_torchrl.evaluation.cli import compose_eval_config, evaluate
+from rip_torchrl.evaluation.metrics import ARM_TRAVEL
 from rip_torchrl.evaluation.policies import PolicyError
 from tests.evaluation.conftest import run_eval
 
 NO_PLOTS = ["plots.trajectories=false", "plots.animation=false"]
-ARM_TRAVEL = 1.0471975512  # rad, pi/3
 
 
 def test_cli_evaluates_a_trained_checkpoint_and_writes_metrics_and_plots(tmp_path, tiny_training_run):
@@ -98,6 +98,15 @@ def test_robustness_sweep_writes_csv_and_heatmap(tmp_path):
         assert image.format == "PNG"
 
 
+def test_success_keeps_the_arm_inside_the_metrics_own_travel_unless_the_user_sets_another(tmp_path):
+    """conf/eval.yaml leaves `arm_travel` to the metrics' Table III bound (pi/3) rather than a second copy."""
+    for run, overrides in (("default", []), ("narrow", ["arm_travel=0.5"])):
+        evaluate(compose_eval_config(["policy=baseline", "episodes=1", "env.episode_time=0.5", *NO_PLOTS, *overrides]),
+                 tmp_path / run)  # fmt: skip
+    assert json.loads((tmp_path / "default" / "metrics.json").read_text())["arm_travel"] == ARM_TRAVEL
+    assert json.loads((tmp_path / "narrow" / "metrics.json").read_text())["arm_travel"] == 0.5
+
+
 def test_unknown_policy_kind_is_a_clear_error(tmp_path):
     with pytest.raises(PolicyError, match="policy = 'lqr': expected one of checkpoint, onnx, int8, c, baseline"):
         evaluate(compose_eval_config(["policy=lqr", "episodes=1"]), tmp_path)
@@ -108,6 +117,7 @@ def test_unknown_policy_kind_is_a_clear_error(tmp_path):
     [
         ("episodes=three", "eval.episodes = 'three': expected int, got str"),
         ("episodes=0", "episodes = 0: must be >= 1"),
+        ("arm_travel=0", "arm_travel = 0: must be > 0 rad"),
         ("plots.max_episodes=many", "plots.max_episodes = 'many': expected int"),
         ("sweep.parameters=[pendulum.mas]", "sweep: parameters: unknown key(s) pendulum.mas"),
         ("sweep.perturbations=[-1.0]", "perturbations: -1.0 would make a parameter <= 0"),
