@@ -17,6 +17,9 @@
    source's with new weights and a `distilled_from` record) that rip-eval, conditions.py, rip-export and the
    reference selection (`distilled.pt`) read.
 
+`--rounds N` repeats 1-4 DAgger-style: each later round flies the last round's student on fresh resets and fits
+a new copy of the source to every round's data (BENCHMARKS.md: two rounds read as one, so the default is 1).
+
 The search knows each episode's plant; the actor sees only its seven observations, so it cannot copy every
 rescue (the rescued actions stay ~0.25 RMS away from its fit): what it keeps is the part its observation can
 tell. A source that is itself a distillation is replaced by its own source, so a rerun rewrites the same file.
