@@ -164,6 +164,8 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=1,
                         help="rounds of search and fit, each flying the last round's student")  # fmt: skip
     args = parser.parse_args()
+    if args.rounds < 1:
+        parser.error(f"--rounds = {args.rounds}: must be >= 1")
     torch.set_num_threads(1)
     try:
         write_distilled(args)
