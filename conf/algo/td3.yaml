@@ -40,3 +40,7 @@ critic_privileged: true
 # Fine-tuning (init_from=): the actor's loss adds anchor_weight * mean (pi(s) - pi_init(s))^2, pi_init the
 # starting agent's averaged actor (rip_torchrl/rl/fine_tune.py). 0 = off.
 anchor_weight: 0.0
+# Ours: the actor's pre-tanh output minus its value at the upright-at-rest observation (rl/agents.py,
+# ZeroAtUpright), so it outputs exactly 0 V at the goal, the equilibrium of every rig at 0 V. Without it a small
+# learned offset there parks the arm off centre (BENCHMARKS.md). Exported as the same MLP with its last bias moved.
+actor_zero_at_upright: false

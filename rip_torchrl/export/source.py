@@ -18,6 +18,7 @@ from torchrl.envs import TransformedEnv
 
 from rip_torchrl.evaluation.policies import ActorPolicy, PolicyError, checkpoint_file, load_checkpoint_actor
 from rip_torchrl.interface.manifest import sha256_of
+from rip_torchrl.rl.agents import deployable_network
 from rip_torchrl.rl.run_directory import saved_run_config
 
 
@@ -34,7 +35,7 @@ class ActorSource:
     """A loaded actor and where it came from."""
 
     policy: ActorPolicy  # the TorchRL actor, deterministic
-    network: nn.Sequential  # the plain module inside it: float32 [N, 7] -> [N, 1]
+    network: nn.Sequential  # the plain module it computes (`deployable_network`): float32 [N, 7] -> [N, 1]
     layers: tuple[DenseLayer, ...]
     checkpoint_path: Path
     checkpoint_sha256: str
@@ -53,7 +54,7 @@ def load_actor_source(path: str | Path, env: TransformedEnv) -> ActorSource:
         raise PolicyError(f"checkpoint = {path}: no such file or run directory")
     file = checkpoint_file(path)
     policy = load_checkpoint_actor(file, env)
-    network = policy.actor.module
+    network = deployable_network(policy.actor.module)
     layers = dense_layers(network, file)
     for index, layer in enumerate(layers):
         if not (np.isfinite(layer.weight).all() and np.isfinite(layer.bias).all()):

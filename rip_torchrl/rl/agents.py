@@ -1,6 +1,7 @@
 """Networks and losses of the seed paper (Section III.B): `make_actor`, `make_critic`, `make_loss`.
 
-Actor: observation (7) -> 64 ReLU -> 64 ReLU -> 1 -> tanh. Critics: [observation,
+Actor: observation (7) -> 64 ReLU -> 64 ReLU -> 1 -> tanh (with `algo.actor_zero_at_upright` the trunk's
+value at the upright-at-rest observation subtracted before the tanh: `ZeroAtUpright`). Critics: [observation,
 action] (8) -> 64 ReLU -> 64 ReLU -> 1 (`algo.critic_hidden_sizes` may widen them), with
 `algo.critic_layer_norm` a LayerNorm after each hidden Linear. TD3 and DDPG use the deterministic actor; SAC a
 tanh-Gaussian one with the same trunk.
@@ -8,6 +9,7 @@ tanh-Gaussian one with the same trunk.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -28,7 +30,7 @@ from torchrl.modules import (
 from torchrl.objectives import DDPGLoss, LossModule, SACLoss, TD3Loss, ValueEstimators
 
 from rip_torchrl.envs.rotary_pendulum import PRIVILEGED_DIM
-from rip_torchrl.interface.observation import OBSERVATION_DIM
+from rip_torchrl.interface.observation import OBSERVATION_DIM, OBSERVATION_KEYS
 from rip_torchrl.rl.averaging import check_average_tau
 from rip_torchrl.rl.soft_update import FusedSoftUpdate
 
@@ -68,6 +70,8 @@ class AlgoConfig:
     # Fine-tuning (init_from): the actor's loss adds anchor_weight * mean (pi(s) - pi_init(s))^2 over the
     # replayed observations, pi_init the init_from agent's averaged actor (rl/fine_tune.py); 0 = off.
     anchor_weight: float
+    # The actor outputs exactly 0 V at the upright-at-rest observation (`ZeroAtUpright`); false: the seed's.
+    actor_zero_at_upright: bool
 
     def __post_init__(self) -> None:
         if self.name not in ALGORITHM_TABLE:
@@ -80,6 +84,8 @@ class AlgoConfig:
             raise ValueError(f"anchor_weight = {self.anchor_weight}: must be >= 0")
         if self.anchor_weight and ALGORITHM_TABLE[self.name].stochastic_actor:
             raise ValueError("anchor_weight: the anchor is for the deterministic actors (td3, ddpg)")
+        if self.actor_zero_at_upright and ALGORITHM_TABLE[self.name].stochastic_actor:
+            raise ValueError("actor_zero_at_upright: for the deterministic actors (td3, ddpg)")
         if self.exploration not in EXPLORATION_NOISES:
             raise ValueError(f"exploration = {self.exploration!r}: expected one of {', '.join(EXPLORATION_NOISES)}")
         if self.exploration_correlation_steps < 1:
@@ -116,6 +122,52 @@ def _trunk(in_features: int, out_features: int, hidden_sizes: tuple[int, ...], l
     )
 
 
+# The observation of the goal: both angles 0 (cosines 1), at rest, after a 0 V step. Upright and at rest is an
+# equilibrium of every rig at 0 V (no gravity torque on the upright pendulum, no friction at rest), whatever its
+# parameters, so a policy that balances with the arm at the centre outputs 0 V there.
+UPRIGHT_AT_REST = tuple(1.0 if key.startswith("cos_") else 0.0 for key in OBSERVATION_KEYS)
+
+
+class ZeroAtUpright(nn.Module):
+    """`trunk(observation) - trunk(UPRIGHT_AT_REST)`: the actor's pre-tanh output, 0 exactly at the goal.
+
+    A TD3 actor learns u(goal) only as well as its critic resolves the tiny costs near upright, and a small
+    offset there parks the arm where the offset is balanced by the arm's weak feedback: the QUBE's reference
+    outputs 1.5 V at the goal and holds its arm 0.058 rad off centre in every episode (BENCHMARKS.md). The
+    subtraction is a constant shift of the output, so the deployed network is the same MLP with its last bias
+    moved (`folded`): the ONNX and C contracts do not change."""
+
+    def __init__(self, trunk: MLP) -> None:
+        super().__init__()
+        self.trunk = trunk
+
+    @staticmethod
+    def goal(like: Tensor) -> Tensor:
+        """UPRIGHT_AT_REST in `like`'s dtype and device: made in each call, not a buffer, so that the actor's
+        state holds the trunk's parameters alone (the losses, the averaged actor and the stacked agents
+        handle every tensor of the actor as a parameter)."""
+        return torch.tensor(UPRIGHT_AT_REST, dtype=like.dtype, device=like.device)
+
+    def forward(self, observation: Tensor) -> Tensor:
+        return self.trunk(observation) - self.trunk(self.goal(observation))
+
+    def folded(self) -> MLP:
+        """The same function as one plain MLP: a copy of the trunk with its last bias minus trunk(goal)."""
+        trunk = copy.deepcopy(self.trunk)
+        last = [module for module in trunk.modules() if isinstance(module, nn.Linear)][-1]
+        with torch.no_grad():
+            last.bias -= self.trunk(self.goal(last.bias))
+        return trunk
+
+
+def deployable_network(network: nn.Sequential) -> nn.Sequential:
+    """The deterministic actor's `Sequential(trunk, Tanh)` as the plain `Sequential(MLP, Tanh)` the export
+    writes: a `ZeroAtUpright` trunk folded into its MLP, any other returned as it is."""
+    if isinstance(network[0], ZeroAtUpright):
+        return nn.Sequential(network[0].folded(), *list(network)[1:])
+    return network
+
+
 def make_actor(algo: AlgoConfig, action_spec: TensorSpec) -> TensorDictModule:
     """The policy: `observation` -> `action` in [-1, 1] (SAC: a tanh-Gaussian ProbabilisticActor)."""
     if ALGORITHM_TABLE[algo.name].stochastic_actor:
@@ -132,8 +184,9 @@ def make_actor(algo: AlgoConfig, action_spec: TensorSpec) -> TensorDictModule:
             distribution_kwargs={"low": -1.0, "high": 1.0},
             return_log_prob=False,
         )
+    trunk = _trunk(OBSERVATION_DIM, 1, algo.hidden_sizes)
     return TensorDictModule(
-        nn.Sequential(_trunk(OBSERVATION_DIM, 1, algo.hidden_sizes), nn.Tanh()),
+        nn.Sequential(ZeroAtUpright(trunk) if algo.actor_zero_at_upright else trunk, nn.Tanh()),
         in_keys=["observation"],
         out_keys=["action"],
     )

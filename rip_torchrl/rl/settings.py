@@ -32,6 +32,7 @@ VALUES_BEFORE_THE_OPTION: dict[str, Any] = {
     "algo.critic_privileged": False,
     "algo.critic_hidden_sizes": [],  # the actor's widths
     "algo.anchor_weight": 0.0,
+    "algo.actor_zero_at_upright": False,
     "collector.upright_start_fraction": 0.0,
     "collector.upright_start_pendulum_angle": [-0.3, 0.3],
     "collector.upright_start_arm_velocity": [0.0, 0.0],

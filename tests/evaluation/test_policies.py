@@ -24,6 +24,7 @@ from rip_torchrl.export.c_codegen import (
 from rip_torchrl.export.int8.calibration import quantize_mlp
 from rip_torchrl.export.onnx_export import export_float_onnx
 from rip_torchrl.export.source import load_actor_source
+from rip_torchrl.rl.agents import UPRIGHT_AT_REST
 from rip_torchrl.rl.checkpoint import atomic_save
 
 
@@ -55,7 +56,10 @@ def test_checkpoint_from_run_dir_actor_pt_and_last_pt_is_the_trained_actor(env, 
     assert action.std() > 0, "the actor ignores its observation"
 
 
-def test_exported_onnx_int8_and_c_act_like_the_checkpoint(env, observations, tiny_training_run, tmp_path):
+@pytest.mark.parametrize("run", ["tiny_training_run", "tiny_zero_at_upright_run"])
+def test_exported_onnx_int8_and_c_act_like_the_checkpoint(env, observations, run, request, tmp_path):
+    """Also for the actor shifted to 0 V at the goal, which the export writes as one plain MLP."""
+    tiny_training_run = request.getfixturevalue(run)
     source = load_actor_source(tiny_training_run, env)
     onnx_path = tmp_path / "actor.onnx"
     onnx_path.write_bytes(export_float_onnx(source.network, opset=18, metadata={}).SerializeToString())
@@ -71,6 +75,9 @@ def test_exported_onnx_int8_and_c_act_like_the_checkpoint(env, observations, tin
         exported = actions(load_policy(kind, path, env), observations)
         error = (exported - reference).abs().max().item()
         assert exported.shape == reference.shape and error <= tolerance, f"{kind}: max |action error| {error:.2e}"
+    goal = torch.tensor([UPRIGHT_AT_REST])
+    with torch.no_grad():
+        assert (source.network(goal).abs().item() < 1e-6) == (run == "tiny_zero_at_upright_run")
 
 
 def test_onnx_with_the_wrong_input_shape_is_a_clear_error(env, tmp_path):

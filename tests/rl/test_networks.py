@@ -9,7 +9,7 @@ from torchrl.data import Bounded
 
 from rip_torchrl.config import ConfigError, compose_config
 from rip_torchrl.envs.rotary_pendulum import PRIVILEGED_DIM
-from rip_torchrl.rl.agents import make_actor, make_critic, make_loss
+from rip_torchrl.rl.agents import UPRIGHT_AT_REST, ZeroAtUpright, deployable_network, make_actor, make_critic, make_loss
 from rip_torchrl.rl.settings import Settings, migrate_run_config
 
 
@@ -78,3 +78,51 @@ def test_critics_may_be_wider_than_the_exported_actor():
 def test_a_layer_width_below_one_is_refused_naming_the_key():
     with pytest.raises(ConfigError, match=r"critic_hidden_sizes = \[0, 64\]"):
         _settings("algo.critic_hidden_sizes=[0,64]")
+
+
+def test_a_zero_at_upright_actor_outputs_exactly_0_v_at_the_goal_and_its_trunk_shifted_elsewhere():
+    """The goal (upright, at rest, after 0 V) is every rig's equilibrium at 0 V: the actor outputs exactly 0
+    there, and everywhere else its trunk's output minus one constant, so the deployed MLP is the same."""
+    algo = _settings("algo.actor_zero_at_upright=true").algo
+    torch.manual_seed(0)
+    actor = make_actor(algo, Bounded(-1.0, 1.0, (1,)))
+    goal = torch.tensor([UPRIGHT_AT_REST])
+    assert UPRIGHT_AT_REST == (0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0)
+    with torch.no_grad():
+        assert actor.module(goal).abs().item() < 1e-7
+        trunk = actor.module[0].trunk
+        assert trunk(goal).abs().item() > 1e-3  # a random trunk is not centred by itself
+        observations = torch.randn(50, 7)
+        torch.testing.assert_close(actor.module(observations), torch.tanh(trunk(observations) - trunk(goal)))
+
+
+def test_the_deployable_network_of_a_zero_at_upright_actor_is_the_plain_mlp_with_its_last_bias_moved():
+    algo = _settings("algo.actor_zero_at_upright=true").algo
+    torch.manual_seed(1)
+    network = make_actor(algo, Bounded(-1.0, 1.0, (1,))).module
+    plain = deployable_network(network)
+    assert _layers(plain) == ["Linear", "ReLU", "Linear", "ReLU", "Linear", "Tanh"]
+    observations = torch.cat((torch.tensor([UPRIGHT_AT_REST]), torch.randn(200, 7)))
+    with torch.no_grad():
+        torch.testing.assert_close(plain(observations), network(observations), atol=1e-6, rtol=0)
+        assert plain(observations[:1]).abs().item() < 1e-6
+    # the actor itself is untouched: the fold works on a copy
+    assert deployable_network(network) is not network and isinstance(network[0], ZeroAtUpright)
+
+
+def test_the_default_actor_is_deployed_as_it_is():
+    network = make_actor(_settings().algo, Bounded(-1.0, 1.0, (1,))).module
+    assert deployable_network(network) is network
+
+
+def test_a_run_saved_before_the_goal_shift_existed_builds_the_actor_it_trained():
+    cfg = compose_config(["algo.actor_zero_at_upright=true"])
+    OmegaConf.set_struct(cfg, False)
+    del cfg.algo["actor_zero_at_upright"]
+    actor = make_actor(Settings.from_config(migrate_run_config(cfg)).algo, Bounded(-1.0, 1.0, (1,)))
+    assert not isinstance(actor.module[0], ZeroAtUpright)
+
+
+def test_the_goal_shift_is_refused_for_sacs_stochastic_actor_naming_the_key():
+    with pytest.raises(ConfigError, match="actor_zero_at_upright: for the deterministic actors"):
+        _settings("algo=sac", "algo.actor_zero_at_upright=true")

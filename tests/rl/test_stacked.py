@@ -86,3 +86,10 @@ def test_one_stacked_evaluation_gives_each_agent_its_own_evaluation():
     assert len({round(eval_return, 3) for eval_return, _ in alone}) == 3  # a mix-up of agents or seeds would show
     for (ours, our_success), (theirs, their_success) in zip(together, alone, strict=True):
         assert ours == pytest.approx(theirs, rel=1e-5) and our_success == their_success
+
+
+def test_stacked_agents_with_the_goal_shifted_actor_take_the_steps_of_separate_learners():
+    """The actor's constant input (the goal) is a buffer, stacked per agent like the other fixed tensors."""
+    learners, stacks = _learners(2, "algo.actor_zero_at_upright=true")
+    copies, _ = _learners(2, "algo.actor_zero_at_upright=true")
+    assert matches_learners(StackedTD3(learners, compile_update=False), learners, stacks, copies) < 1e-5
