@@ -82,8 +82,10 @@ def load_into(module: nn.Module, state: dict[str, Any], what: str, path: Path) -
         module.load_state_dict(state)
     except RuntimeError as error:
         shapes = str(error).splitlines()[-1].strip() if str(error) else ""
-        raise CheckpointError(f"init_from = {path}: its {what} does not fit this run's algo (another "
-                              f"algo.hidden_sizes or algorithm?): {shapes}") from None  # fmt: skip
+        raise CheckpointError(
+            f"init_from = {path}: its {what} does not fit this run's algo (another algo.hidden_sizes, "
+            f"algo.actor_zero_at_upright or algorithm?): {shapes}"
+        ) from None
 
 
 def load_replay_buffer(buffer: Any, initial: InitialAgent) -> None:

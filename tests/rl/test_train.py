@@ -454,6 +454,9 @@ def test_the_anchor_keeps_a_fine_tuned_actor_near_the_one_it_started_from(tmp_pa
         (["init_from={tmp}"], "init_from = {tmp}: a directory without last.pt, agent.pt, best.pt"),
         (["init_from={tmp}/source", "algo.hidden_sizes=[32,32]"],
          "init_from = {tmp}/source/last.pt: its agent does not fit this run's algo"),
+        (["init_from={tmp}/source", "algo.actor_zero_at_upright=true"],  # the actor's weights are the trunk's
+         "init_from = {tmp}/source/last.pt: its agent does not fit this run's algo (another algo.hidden_sizes, "
+         "algo.actor_zero_at_upright or algorithm?)"),
         (["+experiment=fine_tune"],  # the fine-tuning preset, which anchors the actor, without an agent to tune
          "algo.anchor_weight = 1.0: pulls the actor toward the one it started from, so it needs init_from="),
     ],
