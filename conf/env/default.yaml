@@ -17,6 +17,7 @@ sensors:
   counts_per_revolution: 0 # 0 = ideal angles
   angle_noise_std: 0.0     # rad
   velocity_cutoff_hz: 50.0 # velocity estimator low-pass (used with non-ideal sensors)
+  count_phase: 0.0         # where the count edges sit, in [0, 1) count: 0 floor, 0.5 the nearest count
 randomization:
   relative_range: 0.0      # every physical parameter scaled by 1 + U(-r, r) per episode
   per_parameter: {}        # e.g. {pendulum.mass: 0.3}

@@ -9,3 +9,6 @@ reward:
   baseline_arm_angle: 0.95 # theta_max (rad), 0.1 rad inside the +-pi/3 a success keeps: this arm may travel
                            # 1.96 rad, and at pi/3 its seeds kept losing episodes to the arm passing pi/3
                            # after a swing-up (BENCHMARKS.md, qube_servo2 baseline margin)
+algo:
+  actor_zero_at_upright: true  # 0 V at the goal: without it this plant's seeds park the arm 0.06-0.08 rad off
+                               # centre (BENCHMARKS.md, qube_servo2 zero at upright)

@@ -117,6 +117,7 @@ algo:
   - 0.0
   critic_privileged: true
   anchor_weight: 0.0
+  actor_zero_at_upright: true
 collector:
   num_envs: 16
   frames_per_batch: 64
@@ -146,7 +147,7 @@ optim:
 logger:
   backend: csv
   log_every_frames: 5000
-seed: 3
+seed: 2
 resume: null
 init_from: null
 init_from_replay_buffer: false

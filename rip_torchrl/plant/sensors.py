@@ -2,7 +2,7 @@
 
 Ideal sensors (the default) report the true angles and velocities. Otherwise
 angles are quantized like an incremental encoder (count = floor(angle /
-resolution)), optional Gaussian noise is added, and velocities are estimated
+resolution + count_phase)), optional Gaussian noise is added, and velocities are estimated
 the way firmware does: a finite difference of successive measured angles over
 the control period, through a first-order low-pass filter
 
@@ -24,11 +24,16 @@ from torch import Tensor
 class SensorModel:
     """counts_per_revolution: encoder counts per revolution (0 = no quantization);
     angle_noise_std: Gaussian noise on each angle (rad); velocity_cutoff_hz: the
-    estimator's low-pass cutoff (Hz)."""
+    estimator's low-pass cutoff (Hz); count_phase: where the count edges sit, in counts
+    past each multiple of the resolution, in [0, 1) (0: floor, 0.5: the nearest count).
+    A rig zeroes its encoders wherever they rest at power-up, so on a real one the
+    phase is anywhere in the count, and a balance that centres the reading parks the
+    arm by an amount that follows it (BENCHMARKS.md)."""
 
     counts_per_revolution: int = 0
     angle_noise_std: float = 0.0
     velocity_cutoff_hz: float = 50.0
+    count_phase: float = 0.0
 
     def __post_init__(self) -> None:
         if self.counts_per_revolution < 0:
@@ -37,6 +42,8 @@ class SensorModel:
             raise ValueError(f"sensors.angle_noise_std = {self.angle_noise_std}: must be finite and >= 0")
         if not (math.isfinite(self.velocity_cutoff_hz) and self.velocity_cutoff_hz > 0):
             raise ValueError(f"sensors.velocity_cutoff_hz = {self.velocity_cutoff_hz}: must be finite and > 0")
+        if not 0.0 <= self.count_phase < 1.0:  # also refuses NaN
+            raise ValueError(f"sensors.count_phase = {self.count_phase}: must be in [0, 1) count")
 
     @property
     def ideal(self) -> bool:
@@ -53,7 +60,7 @@ class SensorModel:
             noise = torch.randn(angles.shape, generator=generator, dtype=angles.dtype)
             angles = angles + self.angle_noise_std * noise
         if self.counts_per_revolution:
-            angles = torch.floor(angles / self.resolution) * self.resolution
+            angles = torch.floor(angles / self.resolution + self.count_phase) * self.resolution
         return angles
 
     def filter_coefficient(self, period: float) -> float:

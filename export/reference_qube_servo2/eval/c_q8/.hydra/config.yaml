@@ -75,7 +75,7 @@ path: export/reference_qube_servo2/rip_policy_q8.c
 episodes: 100
 seed: 0
 threads: 1
-arm_travel: 1.0471975512
+arm_travel: null
 recording: null
 plots:
   trajectories: true

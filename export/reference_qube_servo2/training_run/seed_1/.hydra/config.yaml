@@ -117,6 +117,7 @@ algo:
   - 0.0
   critic_privileged: true
   anchor_weight: 0.0
+  actor_zero_at_upright: true
 collector:
   num_envs: 16
   frames_per_batch: 64
