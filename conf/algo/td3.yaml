@@ -41,6 +41,7 @@ critic_privileged: true
 # starting agent's averaged actor (rip_torchrl/rl/fine_tune.py). 0 = off.
 anchor_weight: 0.0
 # Ours: the actor's pre-tanh output minus its value at the upright-at-rest observation (rl/agents.py,
-# ZeroAtUpright), so it outputs exactly 0 V at the goal, the equilibrium of every rig at 0 V. Without it a small
-# learned offset there parks the arm off centre (BENCHMARKS.md). Exported as the same MLP with its last bias moved.
+# ZeroAtUpright), so it outputs exactly 0 V at the goal, the equilibrium of every rig at 0 V. Exported as the same
+# MLP with its last bias moved. On for qube_servo2 (conf/plant_training/), whose learned offset parked the arm off
+# centre; off here, as on seed_rip it removed no offset that mattered and its balance rang (BENCHMARKS.md).
 actor_zero_at_upright: false
