@@ -34,9 +34,12 @@ def run_export_cli(*overrides: str, timeout: float = 600) -> subprocess.Complete
     return subprocess.run(command, capture_output=True, text=True, timeout=timeout)
 
 
-def save_actor_checkpoint(path: Path, hidden_sizes=(64, 64), algo_hidden_sizes=None, seed: int = 0) -> Path:
-    """A random actor saved like `rip_torchrl.train.save_actor`; `algo_hidden_sizes` may disagree with it."""
-    algo = build_dataclass(AlgoConfig, compose_config().algo, "algo")
+def save_actor_checkpoint(
+    path: Path, hidden_sizes=(64, 64), algo_hidden_sizes=None, seed: int = 0, algo_config: DictConfig | None = None
+) -> Path:
+    """A random actor saved like `rip_torchrl.train.save_actor`, built from `algo_config` (the default run's
+    `algo` unless given: a plant may change it); `algo_hidden_sizes` may disagree with it."""
+    algo = build_dataclass(AlgoConfig, algo_config if algo_config is not None else compose_config().algo, "algo")
     torch.manual_seed(seed)
     actor = make_actor(AlgoConfig(**{**vars(algo), "hidden_sizes": tuple(hidden_sizes)}), Bounded(-1.0, 1.0, (1,)))
     saved_algo = {**vars(algo), "hidden_sizes": tuple(algo_hidden_sizes or hidden_sizes)}
@@ -49,8 +52,9 @@ def make_run_directory(run_dir: Path, *overrides: str) -> Path:
     """A rip-train-shaped run directory: `.hydra/config.yaml` (composed with `overrides` on the export's own
     reward and env groups, so the export config differs from the run's only where a test says) and `actor.pt`."""
     (run_dir / ".hydra").mkdir(parents=True, exist_ok=True)
-    OmegaConf.save(compose_config(["reward=default", "env=default", *overrides]), run_dir / ".hydra" / "config.yaml")
-    return save_actor_checkpoint(run_dir / "actor.pt")
+    run_config = compose_config(["reward=default", "env=default", *overrides])
+    OmegaConf.save(run_config, run_dir / ".hydra" / "config.yaml")
+    return save_actor_checkpoint(run_dir / "actor.pt", algo_config=run_config.algo)
 
 
 @pytest.fixture(scope="session")

@@ -381,7 +381,14 @@ def source_run(tmp_path_factory) -> Path:
 def test_init_from_a_run_starts_a_new_run_from_every_piece_of_its_agent(tmp_path, source_run):
     source, tuned, with_buffer = source_run, tmp_path / "tuned", tmp_path / "with_buffer"
     # No update in the new runs (their first update would come after 10k frames): what they save is what they loaded.
-    no_updates = ("train.max_frames=32", "collector.init_random_frames=10000", "plant=qube_servo2")
+    # Onto another plant, as a fine-tune onto an identified rig is; the source's actor has no zero-at-upright
+    # fold, which qube_servo2's plant_training turns on, so the new run says so (the mismatch test shows the error).
+    no_updates = (
+        "train.max_frames=32",
+        "collector.init_random_frames=10000",
+        "plant=qube_servo2",
+        "algo.actor_zero_at_upright=false",
+    )
     result = _run(tuned, f"init_from={source}", *no_updates)
     assert result.returncode == 0, result.stderr[-3000:]
     before, after = checkpoint.load(source / "last.pt"), checkpoint.load(tuned / "last.pt")
