@@ -18,6 +18,7 @@ sensors:
   angle_noise_std: 0.0     # rad
   velocity_cutoff_hz: 50.0 # velocity estimator low-pass (used with non-ideal sensors)
   count_phase: 0.0         # where the count edges sit, in [0, 1) count: 0 floor, 0.5 the nearest count
+  random_count_phase: false # true: each episode draws both phases from U[0, 1), as a rig zeroed at power-up
 randomization:
   relative_range: 0.0      # every physical parameter scaled by 1 + U(-r, r) per episode
   per_parameter: {}        # e.g. {pendulum.mass: 0.3}

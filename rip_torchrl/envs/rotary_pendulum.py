@@ -132,6 +132,7 @@ class RotaryPendulumEnv(EnvBase):
         self.step_terms = self.simulator.terms(self._coefficients)
         self._parameter_offsets = torch.zeros(*self.batch_size, len(PHYSICAL_KEYS), dtype=dtype)
         self._latency = torch.full(tuple(self.batch_size), self.latency_substeps[0], dtype=torch.int64)
+        self._count_phase = torch.full((*self.batch_size, 2), self.sensors.count_phase, dtype=dtype)
         # One generator for the whole batch, or one per block of rows (`seed_blocks`).
         self._generators = [torch.Generator()]
         self.compile_dynamics = compile_dynamics
@@ -155,6 +156,12 @@ class RotaryPendulumEnv(EnvBase):
     @property
     def has_latency(self) -> bool:
         return self.latency_substeps[1] > 0
+
+    @property
+    def count_phase_per_episode(self) -> torch.Tensor:
+        """Each env row's encoder count phases [*batch, 2] (arm, pendulum; in counts), drawn at reset when
+        `sensors.random_count_phase`, else the fixed `sensors.count_phase`."""
+        return self._count_phase
 
     @property
     def latency_per_episode(self) -> torch.Tensor:
@@ -277,6 +284,10 @@ class RotaryPendulumEnv(EnvBase):
             latency = self._blockwise(lambda _, rows, generator: torch.randint(low, high + 1, (rows,),
                                                                                generator=generator), mask)  # fmt: skip
             self._latency = self._merged(self._latency, latency, mask)
+        if self.sensors.draws_count_phase:
+            phase = self._blockwise(lambda _, rows, generator: self.sensors.draw_count_phases(
+                rows, generator, self.state_dtype), mask)  # fmt: skip
+            self._count_phase = self._merged(self._count_phase, phase, mask)
         fresh = TensorDict(self._initial_outputs(fresh_state, mask), batch_size=[count])
         fresh["privileged"] = self._privileged(fresh_state, mask)
         fresh["curriculum_start"] = from_curriculum.reshape(count, 1)
@@ -341,11 +352,16 @@ class RotaryPendulumEnv(EnvBase):
         return outputs
 
     def _measured_angles(self, angles: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
-        """The encoders' reading of true angles [rows, 2] (the `mask` rows, every row if None)."""
+        """The encoders' reading of true angles [rows, 2] (the `mask` rows, every row if None) at each row's
+        count phase."""
+        phase = (self._count_phase if mask is None else self._count_phase[mask]).reshape(angles.shape)
         if len(self._generators) == 1:  # also a batch of any shape
-            return self.sensors.measure_angles(angles, self._generators[0])
+            return self.sensors.measure_angles(angles, self._generators[0], phase)
         return self._blockwise(
-            lambda start, rows, generator: self.sensors.measure_angles(angles[start : start + rows], generator), mask
+            lambda start, rows, generator: self.sensors.measure_angles(
+                angles[start : start + rows], generator, phase[start : start + rows]
+            ),
+            mask,
         )
 
     @staticmethod

@@ -49,21 +49,26 @@ class HilError(RipError, RuntimeError):
 @dataclass(frozen=True)
 class EpisodeConditions:
     """The plant one episode flies: lumped coefficients (scalar tensors), the latency in RK4 substeps
-    (the previous voltage holds that long into each period) and the whole-step action delay."""
+    (the previous voltage holds that long into each period), the whole-step action delay and the encoders'
+    count phases (arm, pendulum; None: the env's fixed `sensors.count_phase`)."""
 
     coefficients: Coefficients
     latency_substeps: int = 0
     action_delay: int = 0
+    count_phase: tuple[float, float] | None = None
 
 
 def seeded_conditions(env: RotaryPendulumEnv) -> tuple[Tensor, list[EpisodeConditions]]:
     """The initial states [N, 5] and per-episode conditions of the batched `env` ([N]) after its reset,
     which it draws from its seed: the same episodes `rip-eval` runs on that env config and seed."""
     initial = env.reset()["state"]
-    latency = env.latency_per_episode
+    latency, phase = env.latency_per_episode, env.count_phase_per_episode
     conditions = [
         EpisodeConditions(
-            Coefficients(*(value[row] for value in env.coefficients)), int(latency[row]), env.action_delay
+            Coefficients(*(value[row] for value in env.coefficients)),
+            int(latency[row]),
+            env.action_delay,
+            (float(phase[row, 0]), float(phase[row, 1])),
         )
         for row in range(initial.shape[0])
     ]
@@ -135,15 +140,19 @@ class HilSession:
                 f"firmware refused {what}: state {State(status.state).name}, faults {Fault(status.faults)!r}"
             )
 
-    def counts(self, state: Tensor) -> tuple[int, int]:
-        """Encoder counts of the plant state as the env's sensor model measures it."""
-        measured = self.env.sensors.measure_angles(state[0:2], self.generator)
+    def counts(self, state: Tensor, count_phase: tuple[float, float] | None = None) -> tuple[int, int]:
+        """Encoder counts of the plant state as the env's sensor model measures it (at `count_phase`, arm and
+        pendulum, if given)."""
+        phase = None if count_phase is None else torch.tensor(count_phase, dtype=state.dtype)
+        measured = self.env.sensors.measure_angles(state[0:2], self.generator, phase)
         arm, pendulum = torch.round(measured / self.resolution).to(torch.int64).tolist()
         return arm, pendulum
 
-    def exchange(self, step: int, state: Tensor) -> tuple[Action, Telemetry, list[FaultReport], Record | None]:
+    def exchange(
+        self, step: int, state: Tensor, count_phase: tuple[float, float] | None = None
+    ) -> tuple[Action, Telemetry, list[FaultReport], Record | None]:
         """One lock-step: counts out, the firmware's ACTION (and its telemetry, fault reports, record) back."""
-        arm, pendulum = self.counts(state)
+        arm, pendulum = self.counts(state, count_phase)
         self.link.send(Sensor(step, arm, pendulum))
         action: Action | None = None
         telemetry: Telemetry | None = None
@@ -202,7 +211,7 @@ class HilSession:
         records: list[Record] = []
         terminated = False
         for step in range(steps):
-            action, telemetry, step_faults, record = self.exchange(step, state)
+            action, telemetry, step_faults, record = self.exchange(step, state, conditions.count_phase)
             faults += step_faults
             records += [record] if record is not None else []
             voltage = action.voltage

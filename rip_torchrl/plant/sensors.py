@@ -28,12 +28,15 @@ class SensorModel:
     past each multiple of the resolution, in [0, 1) (0: floor, 0.5: the nearest count).
     A rig zeroes its encoders wherever they rest at power-up, so on a real one the
     phase is anywhere in the count, and a balance that centres the reading parks the
-    arm by an amount that follows it (BENCHMARKS.md)."""
+    arm by an amount that follows it (BENCHMARKS.md); random_count_phase: each episode
+    draws each encoder's phase from U[0, 1) instead of count_phase, as a rig powered up
+    anew (the env draws it at reset, `RotaryPendulumEnv.count_phase_per_episode`)."""
 
     counts_per_revolution: int = 0
     angle_noise_std: float = 0.0
     velocity_cutoff_hz: float = 50.0
     count_phase: float = 0.0
+    random_count_phase: bool = False
 
     def __post_init__(self) -> None:
         if self.counts_per_revolution < 0:
@@ -54,14 +57,26 @@ class SensorModel:
         """One encoder count (rad)."""
         return 2.0 * math.pi / self.counts_per_revolution
 
-    def measure_angles(self, angles: Tensor, generator: torch.Generator) -> Tensor:
-        """Measured [theta, phi] from true angles [..., 2] (rad)."""
+    def measure_angles(self, angles: Tensor, generator: torch.Generator, count_phase: Tensor | None = None) -> Tensor:
+        """Measured [theta, phi] from true angles [..., 2] (rad); `count_phase` (broadcast to `angles`, in counts)
+        replaces the fixed `count_phase`, e.g. an episode's drawn phases."""
         if self.angle_noise_std > 0:
             noise = torch.randn(angles.shape, generator=generator, dtype=angles.dtype)
             angles = angles + self.angle_noise_std * noise
         if self.counts_per_revolution:
-            angles = torch.floor(angles / self.resolution + self.count_phase) * self.resolution
+            phase = self.count_phase if count_phase is None else count_phase
+            angles = torch.floor(angles / self.resolution + phase) * self.resolution
         return angles
+
+    @property
+    def draws_count_phase(self) -> bool:
+        """Whether each episode draws its encoders' count phases (only quantized angles have one)."""
+        return self.random_count_phase and self.counts_per_revolution > 0
+
+    @staticmethod
+    def draw_count_phases(rows: int, generator: torch.Generator, dtype: torch.dtype) -> Tensor:
+        """Each encoder's count phase [rows, 2] (arm, pendulum) for `rows` new episodes, U[0, 1)."""
+        return torch.rand(rows, 2, generator=generator, dtype=dtype)
 
     def filter_coefficient(self, period: float) -> float:
         """The low-pass pole a of the velocity estimator for control period `period` (s)."""

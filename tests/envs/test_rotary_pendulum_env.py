@@ -321,6 +321,39 @@ def test_each_episode_draws_its_latency_in_whole_substeps():
     torch.testing.assert_close(latency, latency.round())
 
 
+RANDOM_PHASE = ["env.sensors.counts_per_revolution=2048", "env.sensors.random_count_phase=true"]
+
+
+def test_each_episode_draws_its_encoders_count_phases_and_reads_at_them():
+    """A rig powered up anew zeroes its encoders anywhere within a count: each episode (row) draws both phases
+    from U[0, 1), a partial reset redraws only its rows, and every reading is floor(angle / count + phase)."""
+    env = _env(RANDOM_PHASE, (256,), transformed=False)
+    td = env.reset()
+    phase = env.count_phase_per_episode.clone()
+    assert phase.shape == (256, 2) and bool(((phase >= 0) & (phase < 1)).all())
+    assert phase.std(0).min() > 0.25  # U[0, 1) has std 0.29; a fixed phase 0
+    count = env.sensors.resolution
+    for tensordict in (td, env.rand_step(td)["next"]):
+        true_angles = tensordict["state"][:, 0:2].double()
+        expected = torch.floor(true_angles / count + phase.double()) * count
+        measured = torch.cat((tensordict["arm_angle"], tensordict["pendulum_angle"]), -1).double()
+        torch.testing.assert_close(measured, expected, atol=1e-5, rtol=0)
+    rows = torch.zeros(256, 1, dtype=torch.bool)
+    rows[:8] = True
+    env.reset(td.set("_reset", rows))
+    redrawn = env.count_phase_per_episode
+    assert bool((redrawn[:8] != phase[:8]).all()) and torch.equal(redrawn[8:], phase[8:])
+
+
+def test_without_random_phases_every_episode_reads_at_the_fixed_phase_and_draws_the_same_resets():
+    fixed = _env(["env.sensors.counts_per_revolution=2048", "env.sensors.count_phase=0.25"], (16,), seed=3)
+    random = _env(RANDOM_PHASE, (16,), seed=3)
+    assert bool((fixed.base_env.count_phase_per_episode == 0.25).all())
+    ideal = _env([], (16,), seed=3, transformed=False)
+    torch.testing.assert_close(fixed.reset()["state"], ideal.reset()["state"])
+    assert not torch.equal(random.reset()["observation"], fixed.reset()["observation"])
+
+
 def test_a_latency_longer_than_a_period_is_a_clear_error():
     with pytest.raises(ValueError, match=r"env: latency = \[0.0, 0.01\] s: need 0 <= low <= high <= the period"):
         _env(["env.latency=[0.0,0.01]"])

@@ -213,12 +213,16 @@ def test_a_dead_firmware_is_reported_not_waited_for(qemu_image, plant_env):
             HilSession(running.link, running.ready, plant_env)
 
 
-@pytest.mark.parametrize("preset", ["sim2real", "stress"])
+@pytest.mark.parametrize(
+    "preset",
+    [["env=sim2real"], ["env=stress"], ["env=sim2real", "env.sensors.random_count_phase=true"]],
+    ids=["sim2real", "stress", "sim2real-random-count-phase"],
+)
 def test_per_episode_conditions_fly_through_the_firmware_as_in_the_env(firmware, preset):
-    """rip-hil --env sim2real|stress: each episode's parameters, latency and action delay are the ones the
-    env draws for that seed, and the firmware in the loop follows the same trajectory as the env stepped
-    with the exported C policy (until chaos separates them)."""
-    cfg = compose_config([f"env={preset}"])
+    """rip-hil --env sim2real|stress: each episode's parameters, latency, action delay and encoder count
+    phases are the ones the env draws for that seed, and the firmware in the loop follows the same trajectory
+    as the env stepped with the exported C policy (until chaos separates them)."""
+    cfg = compose_config(preset)
     batch = make_base_env(cfg, batch_size=(2,), seed=5)
     initial, conditions = seeded_conditions(batch)
     assert [c.action_delay for c in conditions] == [batch.action_delay] * 2
