@@ -10,6 +10,10 @@ sensors:
   counts_per_revolution: 2048
   angle_noise_std: 0.0       # an incremental encoder is exact to its count
   velocity_cutoff_hz: 50.0
+  # A rig zeroes its encoders wherever they rest at power-up, so where the count edges sit is anyone's: each
+  # episode draws both phases from U[0, 1) (a fixed phase of 0, the worst case, parked the QUBE's arm 0.057 rad
+  # off centre where a drawn phase gives 0.034 rad on average; BENCHMARKS.md 2026-12-25)
+  random_count_phase: true
 # Measurement to voltage at the motor (s), per episode in whole RK4 substeps (1.25 ms). The firmware
 # itself takes ~0.3 ms (a <25k-instruction step at 84 MHz plus the PWM compare preload); the amplifier,
 # the encoder sampling instant and a host in the loop add an unknown part, so anything up to one period.

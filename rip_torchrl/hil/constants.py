@@ -28,12 +28,14 @@ from rip_torchrl.plant.sensors import SensorModel
 
 # The firmware quantizes angles like a real encoder: it is built for the sensors of env=sim2real, the env
 # rip-train trains on (2048 counts, 50 Hz velocity filter). This config's plant is the nominal one in
-# lock-step (the action applies in the period it was computed for, no latency): rip-hil's default, and the
-# pure-simulation comparison. `rip-hil --env sim2real|stress` flies the per-episode conditions instead.
+# lock-step (the action applies in the period it was computed for, no latency, the encoders at their fixed
+# count phase): rip-hil's default, and the pure-simulation comparison. `rip-hil --env sim2real|stress` flies
+# the per-episode conditions instead.
 DEFAULT_OVERRIDES = (
     "env=sim2real",
     "env.action_delay=0",
     "env.latency=[0.0,0.0]",
+    "env.sensors.random_count_phase=false",
     "env.randomization.relative_range=0.0",
     "~env.randomization.per_parameter",
     "~env.randomization.log_uniform_factor",

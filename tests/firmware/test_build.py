@@ -77,7 +77,7 @@ def test_constants_follow_the_env_config_and_name_bad_values():
 def test_the_firmware_default_config_flies_the_nominal_plant_in_lock_step_with_the_realistic_sensors():
     env = make_base_env(firmware_config())
     assert not env.randomization.enabled and not env.has_latency and env.action_delay == 0
-    assert env.sensors.counts_per_revolution == 2048 and not env.sensors.ideal
+    assert env.sensors.counts_per_revolution == 2048 and not env.sensors.ideal and not env.sensors.draws_count_phase
 
 
 def copy_of_the_reference_policy(directory):

@@ -53,6 +53,7 @@ def test_qube_servo2_earns_its_baseline_only_with_the_arm_a_margin_inside_rip_ev
 def test_rip_train_trains_on_the_realistic_model():
     env = make_base_env(compose_config())
     assert env.sensors.counts_per_revolution == 2048 and env.randomization.enabled and env.has_latency
+    assert env.sensors.draws_count_phase, "a rig zeroes its encoders anywhere within a count"
     ranges = env.randomization.per_parameter
     assert "g" not in ranges and "motor.max_voltage" not in ranges  # known on a rig
     assert ranges["arm.damping"] > ranges["motor.resistance"] > ranges["pendulum.mass"]
