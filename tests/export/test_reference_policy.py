@@ -20,7 +20,9 @@ from rip_torchrl.resources import reference_policy_dir
 
 # Per plant, the lower of the realistic-model success rates measured on these 20 resets (onnx, q8) when its
 # reference was shipped: qube_servo2 holds all 20 with both; the goal is 0.99 for both.
-REALISTIC_SUCCESS_FLOOR = {"seed_rip": 0.90, "qube_servo2": 1.0}
+# seed_rip: 17 of these 20 resets through the int8 C policy since env=sim2real draws the encoders' count phases
+# (18 before; 86-87 % over 100 resets either way, export/reference/README.md)
+REALISTIC_SUCCESS_FLOOR = {"seed_rip": 0.85, "qube_servo2": 1.0}
 SHIPPED = ("actor.onnx", "rip_policy.h", "rip_policy_f32.c", "rip_policy_q8.c", "manifest.json")
 
 

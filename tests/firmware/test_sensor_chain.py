@@ -3,6 +3,8 @@ is the one the training env computes with `env=sim2real` sensors, checked on a f
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -54,8 +56,11 @@ def test_firmware_observation_matches_the_env(firmware_builds, env_rollout, targ
 
 def test_rip_train_measures_with_the_firmware_constants():
     """Train as deployed: rip-train's default env reads the encoders and velocity filter the firmware is
-    generated from (one config, one header), not a second copy."""
+    generated from (one config, one header), not a second copy. Where the count edges sit is not among them:
+    that is where a rig's encoders were zeroed at power-up, which training draws per episode."""
     training = compose_config()
     firmware = FirmwareConstants.from_config(firmware_config())
-    assert make_base_env(training).sensors == firmware.sensors
+    sensors = make_base_env(training).sensors
+    assert sensors.draws_count_phase and not firmware.sensors.draws_count_phase
+    assert dataclasses.replace(sensors, random_count_phase=False) == firmware.sensors
     assert FirmwareConstants.from_config(training).config_id == firmware.config_id

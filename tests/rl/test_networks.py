@@ -96,6 +96,20 @@ def test_a_zero_at_upright_actor_outputs_exactly_0_v_at_the_goal_and_its_trunk_s
         torch.testing.assert_close(actor.module(observations), torch.tanh(trunk(observations) - trunk(goal)))
 
 
+def test_a_zero_at_upright_actors_last_bias_gets_exactly_no_gradient():
+    """The goal shift cancels the trunk's last bias, so its true gradient is 0; computed as the difference of
+    two sums it is rounding noise, which Adam scales up to lr-sized steps (a random walk, and stacked agents
+    that drift from separate ones). It must be exactly 0."""
+    algo = _settings("algo.actor_zero_at_upright=true").algo
+    torch.manual_seed(2)
+    actor = make_actor(algo, Bounded(-1.0, 1.0, (1,)))
+    actor.module(torch.randn(128, 7)).square().mean().backward()
+    trunk = actor.module[0].trunk
+    last = [module for module in trunk.modules() if isinstance(module, nn.Linear)][-1]
+    assert torch.equal(last.bias.grad, torch.zeros_like(last.bias))
+    assert last.weight.grad.abs().sum() > 0
+
+
 def test_the_deployable_network_of_a_zero_at_upright_actor_is_the_plain_mlp_with_its_last_bias_moved():
     algo = _settings("algo.actor_zero_at_upright=true").algo
     torch.manual_seed(1)

@@ -11,6 +11,7 @@ from tensordict import TensorDict
 
 from rip_torchrl.config import compose_config
 from rip_torchrl.envs.factory import make_env
+from rip_torchrl.rl.agents import UPRIGHT_AT_REST
 from rip_torchrl.rl.learner import make_learner
 from rip_torchrl.rl.settings import Settings
 from rip_torchrl.rl.stacked import StackedTD3, matches_learners
@@ -89,7 +90,13 @@ def test_one_stacked_evaluation_gives_each_agent_its_own_evaluation():
 
 
 def test_stacked_agents_with_the_goal_shifted_actor_take_the_steps_of_separate_learners():
-    """The actor's constant input (the goal) is a buffer, stacked per agent like the other fixed tensors."""
+    """The goal pass runs in each vmapped agent as in a learner alone. Its gradients are differences of nearly
+    equal sums (a weight that moves trunk(obs) and trunk(goal) alike), whose rounding differs between a vmapped
+    and a lone matrix product, and Adam's first steps normalize such near-zero components to a fraction of a
+    step: the two paths agree within one step at lr 1e-3 (2.3e-4 on these mini-batches, 8e-6 on others),
+    where a mix-up of agents or a lost goal shift differs by the trunk's output at the goal (> 1e-2)."""
     learners, stacks = _learners(2, "algo.actor_zero_at_upright=true")
+    goal = torch.tensor([UPRIGHT_AT_REST])
+    assert all(learner.actor.module[0].trunk(goal).abs().item() > 1e-2 for learner in learners)
     copies, _ = _learners(2, "algo.actor_zero_at_upright=true")
-    assert matches_learners(StackedTD3(learners, compile_update=False), learners, stacks, copies) < 1e-5
+    assert matches_learners(StackedTD3(learners, compile_update=False), learners, stacks, copies) < 1e-3
