@@ -12,3 +12,5 @@ reward:
 algo:
   actor_zero_at_upright: true  # 0 V at the goal: without it this plant's seeds park the arm 0.06-0.08 rad off
                                # centre (BENCHMARKS.md, qube_servo2 zero at upright)
+  smoothness_spatial_weight: 2.0  # twice the default gain bound: on 2048-count encoders this plant's balance
+                                  # chattered at a 2 V std (1.1 V with it), and stress 97 -> 100 % (BENCHMARKS.md)

@@ -58,6 +58,8 @@ env:
     counts_per_revolution: 0
     angle_noise_std: 0.0
     velocity_cutoff_hz: 50.0
+    count_phase: 0.0
+    random_count_phase: false
   randomization:
     relative_range: 0.0
     per_parameter: {}

@@ -61,6 +61,8 @@ env:
     counts_per_revolution: 2048
     angle_noise_std: 0.0
     velocity_cutoff_hz: 50.0
+    count_phase: 0.0
+    random_count_phase: true
   randomization:
     relative_range: 0.0
     per_parameter:
@@ -105,7 +107,7 @@ algo:
   critic_hidden_sizes: []
   critic_layer_norm: true
   actor_average_tau: 0.00025
-  smoothness_spatial_weight: 1.0
+  smoothness_spatial_weight: 2.0
   smoothness_temporal_weight: 0.1
   smoothness_observation_std:
   - 0.01
