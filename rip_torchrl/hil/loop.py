@@ -140,16 +140,15 @@ class HilSession:
                 f"firmware refused {what}: state {State(status.state).name}, faults {Fault(status.faults)!r}"
             )
 
-    def counts(self, state: Tensor, count_phase: tuple[float, float] | None = None) -> tuple[int, int]:
-        """Encoder counts of the plant state as the env's sensor model measures it (at `count_phase`, arm and
+    def counts(self, state: Tensor, count_phase: Tensor | None = None) -> tuple[int, int]:
+        """Encoder counts of the plant state as the env's sensor model measures it (at `count_phase` [2], arm and
         pendulum, if given)."""
-        phase = None if count_phase is None else torch.tensor(count_phase, dtype=state.dtype)
-        measured = self.env.sensors.measure_angles(state[0:2], self.generator, phase)
+        measured = self.env.sensors.measure_angles(state[0:2], self.generator, count_phase)
         arm, pendulum = torch.round(measured / self.resolution).to(torch.int64).tolist()
         return arm, pendulum
 
     def exchange(
-        self, step: int, state: Tensor, count_phase: tuple[float, float] | None = None
+        self, step: int, state: Tensor, count_phase: Tensor | None = None
     ) -> tuple[Action, Telemetry, list[FaultReport], Record | None]:
         """One lock-step: counts out, the firmware's ACTION (and its telemetry, fault reports, record) back."""
         arm, pendulum = self.counts(state, count_phase)
@@ -195,6 +194,9 @@ class HilSession:
         if conditions is None:
             conditions = EpisodeConditions(Coefficients(*(value.reshape(()) for value in env.coefficients)))
         held_substeps = torch.tensor(conditions.latency_substeps)
+        count_phase = (
+            None if conditions.count_phase is None else torch.tensor(conditions.count_phase, dtype=env.state_dtype)
+        )
         # The firmware sets a duty cycle for the nominal supply; the motor sees it on this episode's supply.
         supply_ratio = float(conditions.coefficients.max_voltage) / env.plant.motor.max_voltage
         # The voltages on their way to the motor: the head is the one applied this period.
@@ -211,7 +213,7 @@ class HilSession:
         records: list[Record] = []
         terminated = False
         for step in range(steps):
-            action, telemetry, step_faults, record = self.exchange(step, state, conditions.count_phase)
+            action, telemetry, step_faults, record = self.exchange(step, state, count_phase)
             faults += step_faults
             records += [record] if record is not None else []
             voltage = action.voltage
