@@ -56,7 +56,8 @@ COLUMNS = (
 
 def condition_summary(policy: str, path: str, episodes: int, overrides: list[str], plant: str | None = None) -> dict:
     """rip-eval's aggregates for one condition (no plots, nothing written); `plant` None flies a checkpoint on the
-    plant its run trained on (anything else on rip-eval's default plant), as rip-eval does."""
+    plant its run trained on, with the condition's `plant.<key>=` on top (anything else on rip-eval's default
+    plant), as rip-eval does."""
     chosen = [] if plant is None else [f"plant={plant}"]
     return summarize([f"policy={policy}", f"path={path}", f"episodes={episodes}", *chosen, *overrides])
 

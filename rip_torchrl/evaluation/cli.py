@@ -92,7 +92,8 @@ def median_episode(swing_up_time: torch.Tensor) -> int:
 def summarize(overrides: Sequence[str]) -> dict[str, dict[str, float]]:
     """rip-eval's aggregates for `overrides` (policy, path, episodes, seed, env, ...), with nothing written:
     the one evaluation the benchmarks and the shipped actor's selection run per condition. A checkpoint is
-    flown on the plant its run trained on unless `overrides` choose one, as on rip-eval's command line."""
+    flown on the plant its run trained on (with any `plant.<key>=` of `overrides` on top) unless `overrides`
+    choose one (`plant=<name>`), as on rip-eval's command line."""
     cfg = compose_eval_config(overrides)
     settings = EvalConfig.from_config(cfg)
     if settings.policy == "checkpoint" and settings.path is not None:

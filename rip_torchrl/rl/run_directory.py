@@ -139,16 +139,28 @@ def saved_run_config(path: Path) -> tuple[DictConfig, Path] | None:
 
 
 def adopt_the_trained_plant(cfg: DictConfig, checkpoint: Path, overrides: Sequence[str]) -> str | None:
-    """Set `cfg.plant` to the plant the run at `checkpoint` was trained on, unless `overrides` (the command
-    line's) choose a plant themselves; a note for the user when it changed, else None. A run records its
-    plant's values, so a run on `plant=qube_servo2` is evaluated and exported on it without repeating it."""
-    if any(override.lstrip("+~").startswith(("plant=", "plant.")) for override in overrides):
+    """Set `cfg.plant` to the plant the run at `checkpoint` was trained on, with the command line's
+    `plant.<key>=` values on top, unless `overrides` (the command line's) choose a plant (`plant=<name>`); a
+    note for the user when it changed, else None. A run records its plant's values, so a run on
+    `plant=qube_servo2` is evaluated and exported on it without repeating it, and `plant.motor.inductance=0.005`
+    changes that plant's motor, not the default plant's."""
+    if any(override.lstrip("+~").startswith("plant=") for override in overrides):
         return None
     saved = saved_run_config(checkpoint)
     if saved is None or "plant" not in saved[0]:
         return None
     run_config, saved_path = saved
-    if OmegaConf.to_container(run_config.plant) == OmegaConf.to_container(cfg.plant, resolve=True):
+    adopted = OmegaConf.create({"plant": OmegaConf.to_container(run_config.plant)})
+    changed = [override.split("=", 1)[0] for override in overrides if override.lstrip("+~").startswith("plant.")]
+    for override in changed:
+        key = override.lstrip("+~")
+        if override.startswith("~"):
+            parent, _, leaf = key.rpartition(".")
+            OmegaConf.select(adopted, parent).pop(leaf, None)
+        else:  # cfg was composed with the override: its value there is the command line's, parsed by Hydra
+            OmegaConf.update(adopted, key, OmegaConf.select(cfg, key), force_add=True)
+    if OmegaConf.to_container(adopted.plant) == OmegaConf.to_container(cfg.plant, resolve=True):
         return None
-    cfg.plant = run_config.plant
-    return f"plant {run_config.plant.get('name', '?')!r}: the one the run trained on ({saved_path})"
+    cfg.plant = adopted.plant
+    on_top = ", with the command line's " + ", ".join(key.lstrip("+~") for key in changed) if changed else ""
+    return f"plant {run_config.plant.get('name', '?')!r}: the one the run trained on ({saved_path}){on_top}"

@@ -84,12 +84,28 @@ def test_evaluating_or_exporting_a_run_takes_the_plant_it_trained_on(tmp_path, c
     assert note == f"plant 'qube_servo2': the one the run trained on ({run / '.hydra' / 'config.yaml'})"
 
 
-@pytest.mark.parametrize("override", ["plant=seed_rip", "plant.pendulum.mass=0.06"])
-def test_a_plant_on_the_command_line_is_kept(tmp_path, override):
+def test_a_plant_named_on_the_command_line_is_kept(tmp_path):
     run = qube_run(tmp_path / "run")
-    cfg = compose_config([override])
-    assert adopt_the_trained_plant(cfg, run, overrides=[override]) is None
+    cfg = compose_config(["plant=seed_rip"])
+    assert adopt_the_trained_plant(cfg, run, overrides=["plant=seed_rip"]) is None
     assert cfg.plant.name == "seed_rip"
+
+
+def test_a_plant_value_on_the_command_line_changes_the_trained_plant(tmp_path):
+    # `rip-eval path=<a qube_servo2 run> plant.motor.inductance=0.005` flies the QUBE with a 5 mH motor, not
+    # seed_rip with one.
+    run = qube_run(tmp_path / "run")
+    overrides = ["plant.motor.inductance=0.005", "++plant.pendulum.damping=0.0001"]
+    cfg = compose_config(overrides)
+    note = adopt_the_trained_plant(cfg, run, overrides=["policy=checkpoint", *overrides])
+    expected = compose_config(["plant=qube_servo2", *overrides]).plant
+    assert OmegaConf.to_container(cfg.plant) == OmegaConf.to_container(expected)
+    assert cfg.plant.name == "qube_servo2"
+    assert (cfg.plant.motor.inductance, cfg.plant.pendulum.damping) == (0.005, 0.0001)
+    assert note == (
+        f"plant 'qube_servo2': the one the run trained on ({run / '.hydra' / 'config.yaml'}), "
+        "with the command line's plant.motor.inductance, plant.pendulum.damping"
+    )
 
 
 def test_a_checkpoint_outside_a_run_directory_keeps_the_config_plant(tmp_path):
