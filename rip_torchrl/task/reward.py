@@ -8,9 +8,10 @@ baseline P_k = `baseline` while |theta| <= theta_max and |dtheta| <= dtheta_max,
 else 0 (eq. 19). In TorchRL terms the reward of a step uses the state it
 reaches, the action it applied and the action of the step before.
 
-Options beyond the paper: `upright_arm_angle`, `upright_action` and `upright_action_change` add to a1, a5
-and a6 in proportion to the gate g(phi) = ((1 + cos phi) / 2)^4 (1 upright, 0.06 at pi/2, 0 hanging): costs
-that make a balance quiet and centred without taxing the swing-up's arm travel and full-voltage pumping.
+Options beyond the paper: `upright_arm_angle`, `upright_arm_velocity`, `upright_pendulum_velocity`,
+`upright_action` and `upright_action_change` add to a1, a3, a4, a5 and a6 in proportion to the gate
+g(phi) = ((1 + cos phi) / 2)^4 (1 upright, 0.06 at pi/2, 0 hanging): costs that make a balance quiet and
+centred, and its catch gentle, without taxing the swing-up's arm travel and full-voltage pumping.
 
 `precision_bonus` = b adds b exp(-(phi / s_phi)^2 - (theta / s_theta)^2), with s_phi =
 `precision_pendulum_angle` and s_theta = `precision_arm_angle` (rad): near upright the quadratic costs
@@ -60,6 +61,8 @@ class RewardWeights:
     termination: float = 0.0  # added on the step that leaves the arm's hardware travel
     energy_shaping: float = 0.0  # c of the energy potential (module docstring); 0 = eq. 20 alone
     upright_arm_angle: float = 0.0  # added to a1 near upright, by the gate g(phi) (module docstring)
+    upright_arm_velocity: float = 0.0  # added to a3 near upright
+    upright_pendulum_velocity: float = 0.0  # added to a4 near upright
     upright_action: float = 0.0  # added to a5 near upright
     upright_action_change: float = 0.0  # added to a6 near upright
     precision_bonus: float = 0.0  # b of the precision bonus (module docstring); 0 = none
@@ -71,7 +74,8 @@ class RewardWeights:
             if not math.isfinite(value):
                 raise ValueError(f"reward.{name} = {value}: must be finite")
         costs = ("arm_angle", "pendulum_angle", "arm_velocity", "pendulum_velocity", "action", "action_change")
-        weights = ("energy_shaping", "upright_arm_angle", "upright_action", "upright_action_change", "precision_bonus")
+        weights = ("energy_shaping", "upright_arm_angle", "upright_arm_velocity", "upright_pendulum_velocity",
+                   "upright_action", "upright_action_change", "precision_bonus")  # fmt: skip
         for name in (*costs, *weights):
             if getattr(self, name) < 0:
                 raise ValueError(f"reward.{name} = {getattr(self, name)}: a weight must be >= 0")
@@ -114,8 +118,8 @@ class SwingUpReward(nn.Module):
         cost = (
             (w.arm_angle + w.upright_arm_angle * gate) * theta * theta
             + w.pendulum_angle * phi * phi
-            + w.arm_velocity * dtheta * dtheta
-            + w.pendulum_velocity * dphi * dphi
+            + (w.arm_velocity + w.upright_arm_velocity * gate) * dtheta * dtheta
+            + (w.pendulum_velocity + w.upright_pendulum_velocity * gate) * dphi * dphi
             + (w.action + w.upright_action * gate) * action * action
             + (w.action_change + w.upright_action_change * gate) * (action - previous_action) ** 2
         )

@@ -105,16 +105,19 @@ def test_energy_shaping_off_needs_no_previous_state():
         _reward(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, RewardWeights(0, 0, 0, 0, 0, 0, energy_shaping=1.0))
 
 
-GATED = RewardWeights(0.1, 0.2, 0.0, 0.0, 0.01, 0.01, baseline=1.0, baseline_arm_angle=1.0, baseline_arm_velocity=2.0,
-                      upright_arm_angle=0.4, upright_action=0.04, upright_action_change=0.09)  # fmt: skip
+GATED = RewardWeights(0.1, 0.2, 0.001, 0.002, 0.01, 0.01, baseline=1.0, baseline_arm_angle=1.0,
+                      baseline_arm_velocity=2.0, upright_arm_angle=0.4, upright_arm_velocity=0.03,
+                      upright_pendulum_velocity=0.05, upright_action=0.04, upright_action_change=0.09)  # fmt: skip
 
 
 @pytest.mark.parametrize(("phi", "gate"), [(0.0, 1.0), (math.pi / 2, 1 / 16), (math.pi, 0.0), (-0.5, None)])
 def test_the_upright_costs_grow_with_the_gate_from_nothing_hanging_to_all_upright(phi, gate):
     gate = ((1 + math.cos(phi)) / 2) ** 4 if gate is None else gate
     arm, action, change = 0.1 + 0.4 * gate, 0.01 + 0.04 * gate, 0.01 + 0.09 * gate
-    expected = 1.0 - (arm * 0.25 + 0.2 * wrap_angle(torch.tensor(phi)).item() ** 2 + action * 0.25 + change * 0.49)
-    assert _reward(0.5, phi, 0.0, 0.0, 0.5, -0.2, weights=GATED) == pytest.approx(expected)
+    arm_velocity, pendulum_velocity = 0.001 + 0.03 * gate, 0.002 + 0.05 * gate
+    expected = 1.0 - (arm * 0.25 + 0.2 * wrap_angle(torch.tensor(phi)).item() ** 2 + arm_velocity * 1.5**2
+                      + pendulum_velocity * 3.0**2 + action * 0.25 + change * 0.49)  # fmt: skip
+    assert _reward(0.5, phi, 1.5, -3.0, 0.5, -0.2, weights=GATED) == pytest.approx(expected)
 
 
 def test_the_precision_bonus_pays_its_weight_for_a_still_pendulum_over_a_centred_arm():
