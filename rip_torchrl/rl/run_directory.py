@@ -12,6 +12,7 @@ from types import TracebackType
 from omegaconf import DictConfig, OmegaConf
 
 from rip_torchrl.errors import RipError
+from rip_torchrl.plant.params import plant_from_mapping
 from rip_torchrl.rl.settings import migrate_run_config
 
 LOCK_NAME = ".lock"
@@ -161,6 +162,8 @@ def adopt_the_trained_plant(cfg: DictConfig, checkpoint: Path, overrides: Sequen
             OmegaConf.update(adopted, key, OmegaConf.select(cfg, key), force_add=True)
     if OmegaConf.to_container(adopted.plant) == OmegaConf.to_container(cfg.plant, resolve=True):
         return None
-    cfg.plant = adopted.plant
     on_top = ", with the command line's " + ", ".join(key.lstrip("+~") for key in changed) if changed else ""
+    # Checked here, where its source is known: later checks would name the default plant's file.
+    plant_from_mapping(OmegaConf.to_container(adopted.plant, resolve=True), source=f"{saved_path}{on_top}")
+    cfg.plant = adopted.plant
     return f"plant {run_config.plant.get('name', '?')!r}: the one the run trained on ({saved_path}){on_top}"

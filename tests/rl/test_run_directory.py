@@ -12,6 +12,7 @@ import pytest
 from omegaconf import OmegaConf
 
 from rip_torchrl.config import compose_config
+from rip_torchrl.plant.params import PlantConfigError
 from rip_torchrl.rl.run_directory import (
     RunDirectoryError,
     RunLock,
@@ -106,6 +107,15 @@ def test_a_plant_value_on_the_command_line_changes_the_trained_plant(tmp_path):
         f"plant 'qube_servo2': the one the run trained on ({run / '.hydra' / 'config.yaml'}), "
         "with the command line's plant.motor.inductance, plant.pendulum.damping"
     )
+
+
+def test_a_bad_plant_value_on_the_command_line_names_the_run_and_the_key(tmp_path):
+    run = qube_run(tmp_path / "run")
+    cfg = compose_config(["plant.motor.inductance=-1"])
+    expected = (f"{run / '.hydra' / 'config.yaml'}, with the command line's plant.motor.inductance: "
+                "key 'motor.inductance' = -1.0 must be >= 0.0")  # fmt: skip
+    with pytest.raises(PlantConfigError, match=re.escape(expected)):
+        adopt_the_trained_plant(cfg, run, overrides=["plant.motor.inductance=-1"])
 
 
 def test_a_checkpoint_outside_a_run_directory_keeps_the_config_plant(tmp_path):
